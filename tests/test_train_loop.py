@@ -123,6 +123,42 @@ def test_teacher_outputs_replace_the_training_targets_and_validation_stays_on_gr
         Trainer(tiny_cfg(teacher=str(ck), arm_input="local6d-v1"), tiny_split(), tmp_path / "w")
 
 
+def test_teacher_window_distils_the_teacher_on_short_windows_as_well(tmp_path):
+    teacher = Trainer(tiny_cfg(epochs=1), tiny_split(), tmp_path / "t")
+    teacher.fit()
+    ck = str(tmp_path / "t" / "best.pt")
+    small = GeneratorConfig(size=8, dropout=0.0)
+    student = Trainer(tiny_cfg(epochs=1, teacher=ck, teacher_window=32, generator=small), tiny_split(), tmp_path / "s")
+    full = Trainer(tiny_cfg(epochs=1, teacher=ck, generator=small), tiny_split(), tmp_path / "f")
+    # the full windows are unchanged; the short windows (32 frames, hop 16) carry the teacher's own outputs on them,
+    # which differ from the middle of its full-window outputs (what the streaming node sees at a window's end)
+    np.testing.assert_array_equal(student.train_y, full.train_y)
+    assert student.short_x.shape[1:] == (student.train_x.shape[1], 32) and len(student.short_x) > len(student.train_x)
+    t = teacher.standardised_model().eval()
+    s = student.stats
+    x_raw = student.short_x[:4].transpose(0, 2, 1) * s["std_x"] + s["mean_x"]
+    with torch.inference_mode():
+        y_raw = t(torch.from_numpy(x_raw.astype(np.float32))).numpy()
+    want = ((y_raw - s["mean_y"]) / s["std_y"]).transpose(0, 2, 1)
+    np.testing.assert_allclose(student.short_y[:4], want, rtol=0, atol=2e-4)
+    # one step reports and trains on both terms; an epoch runs and the checkpoint records the option
+    x, y = (torch.from_numpy(a[:8]) for a in (student.train_x, student.train_y))
+    short = tuple(torch.from_numpy(a[:8]) for a in (student.short_x, student.short_y))
+    logs = student.generator_step(x, y, adversarial=False, short=short)
+    assert np.isfinite(logs["l1_short"]) and logs["l1_short"] > 0
+    before = [p.detach().clone() for p in student.gen.parameters()]
+    student.fit()
+    assert any((p - b).abs().max() > 0 for p, b in zip(student.gen.parameters(), before))
+    assert "train_l1_short" in student.history[-1]
+    assert torch.load(tmp_path / "s" / "last.pt", weights_only=True)["config"]["teacher_window"] == 32
+    with pytest.raises(ValueError, match="teacher_window=32.*needs a teacher"):
+        tiny_cfg(teacher_window=32)
+    with pytest.raises(ValueError, match="teacher_window=30.*multiple of 4"):
+        tiny_cfg(teacher=ck, teacher_window=30)
+    with pytest.raises(ValueError, match="teacher_window=64.*shorter than the training window"):
+        tiny_cfg(teacher=ck, teacher_window=64)
+
+
 def test_split_keeps_clips_whole_and_holds_out_speakers():
     clips = [NamedClip(f"c{i}", f"s{i % 3}", learnable_clip(i, n=100)) for i in range(12)]
     s = split_clips(clips, val_fraction=0.3, test_groups=["s2"], seed=1)

@@ -43,6 +43,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--teacher", type=Path, default=None, metavar="CKPT",
                    help="knowledge distillation: a training checkpoint whose outputs on the training windows "
                         "replace the ground truth as the training target (validation stays on the ground truth)")
+    p.add_argument("--teacher-window", type=int, default=0, metavar="FRAMES",
+                   help="with --teacher: also distil on windows of FRAMES frames (the teacher's outputs on them), so "
+                        "the student copies the teacher as the streaming node runs it (e.g. 32; default 0 = off)")
     p.add_argument("--val-fraction", type=float, default=0.3,
                    help="share of the remaining frames for validation (a dataset root without an official split: "
                         "share of its speakers held out for validation)")
@@ -69,6 +72,8 @@ def argument_conflict(args: argparse.Namespace) -> str | None:
         return "--init is only supported by the single-process trainer (not --distributed/--mmap)"
     if getattr(args, "teacher", None) is not None and (args.distributed or args.mmap):
         return "--teacher is only supported by the single-process trainer (not --distributed/--mmap)"
+    if getattr(args, "teacher_window", 0) and getattr(args, "teacher", None) is None:
+        return f"--teacher-window {args.teacher_window} needs --teacher (it distils the teacher on short windows)"
     return None
 
 
@@ -105,6 +110,7 @@ def config_from_args(args: argparse.Namespace):
         vel_weight=getattr(args, "vel_weight", 0.0),
         mirror=bool(getattr(args, "mirror", False)),
         teacher=None if getattr(args, "teacher", None) is None else str(args.teacher),
+        teacher_window=int(getattr(args, "teacher_window", 0) or 0),
         epochs=args.epochs,
         batch_size=args.batch_size,
         lr=args.lr,

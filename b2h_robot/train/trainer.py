@@ -68,10 +68,22 @@ class TrainConfig:
     # targets instead of the ground truth (a smaller student learns the teacher's function); validation and
     # checkpoint selection stay on the ground truth of the validation split
     teacher: str | None = None
+    # with a teacher: also distil on windows of this many frames (0 = off), the teacher's own outputs on those
+    # short windows as the targets, so that the student copies the teacher in the regime the streaming node runs
+    # it (32-frame windows, the last frames read); every step then adds an L1 term on a batch of short windows
+    teacher_window: int = 0
     # generator.in_dim is derived: it is set to the channel count of arm_input
     generator: GeneratorConfig = field(default_factory=GeneratorConfig)
 
     def __post_init__(self) -> None:
+        if self.teacher_window:
+            if self.teacher is None:
+                raise ValueError(f"teacher_window={self.teacher_window}: short-window distillation needs a teacher")
+            if not (8 <= self.teacher_window < self.window and self.teacher_window % 4 == 0):
+                raise ValueError(
+                    f"teacher_window={self.teacher_window}: expected a multiple of 4 from 8 to {self.window - 4} "
+                    f"(shorter than the training window of {self.window} frames)"
+                )
         want = arm_input_mod.input_dim(self.arm_input)
         if self.generator.in_dim != want:
             self.generator = replace(self.generator, in_dim=want)
@@ -86,6 +98,7 @@ class TrainConfig:
         """From :meth:`to_dict`; configs written before ``arm_input`` existed used ``local6d-v1``."""
         d = dict(d)
         d.setdefault("arm_input", arm_input_mod.LEGACY)
+        d.setdefault("teacher_window", 0)
         d["generator"] = GeneratorConfig.from_dict(d["generator"])
         return cls(**d)
 
@@ -146,6 +159,10 @@ class Trainer:
         if cfg.teacher is not None:
             y = teacher_outputs(cfg.teacher, x, cfg.arm_input)
         self.train_x, self.train_y = self._standardise(x, y)
+        self.short_x = self.short_y = None  # short windows with the teacher's outputs on them (teacher_window)
+        if cfg.teacher_window:
+            sx, _, _ = make_windows(train, cfg.teacher_window, cfg.teacher_window // 2, cfg.arm_input)
+            self.short_x, self.short_y = self._standardise(sx, teacher_outputs(cfg.teacher, sx, cfg.arm_input))
         if split.val:
             vx, vy, _ = make_windows(split.val, cfg.window, cfg.hop, cfg.arm_input)
             self.val_x, self.val_y = self._standardise(vx, vy)
@@ -190,14 +207,32 @@ class Trainer:
             batches = batches[: self.cfg.max_steps_per_epoch]
         return batches
 
+    def _short_batches(self, epoch: int, count: int) -> list[np.ndarray] | None:
+        """``count`` batches of short windows for this epoch (a seeded permutation, cycled), or None."""
+        if self.short_x is None:
+            return None
+        n, b = len(self.short_x), min(self.cfg.batch_size, len(self.short_x))
+        order = np.random.default_rng(self.cfg.seed * 100003 + epoch + 7919).permutation(n)
+        order = np.resize(order, count * b)
+        return [order[i * b : (i + 1) * b] for i in range(count)]
+
     # -- steps ------------------------------------------------------------------------------------
 
-    def generator_step(self, x: torch.Tensor, y: torch.Tensor, adversarial: bool) -> dict[str, float]:
+    def generator_step(
+        self, x: torch.Tensor, y: torch.Tensor, adversarial: bool,
+        short: tuple[torch.Tensor, torch.Tensor] | None = None,
+    ) -> dict[str, float]:
+        """One generator update; ``short`` (a batch of short windows and the teacher's outputs on them) adds
+        its L1 term with weight 1 (``teacher_window``)."""
         self.gen.train()
         out = self.gen(x)
         l1 = nn.functional.l1_loss(out, y)
         loss = l1
         logs = {"l1": l1.item()}
+        if short is not None:
+            l1_short = nn.functional.l1_loss(self.gen(short[0]), short[1])
+            loss = loss + l1_short
+            logs["l1_short"] = l1_short.item()
         if self.cfg.vel_weight > 0:
             vel = nn.functional.l1_loss(temporal_deltas(out), temporal_deltas(y))
             loss = loss + self.cfg.vel_weight * vel
@@ -254,15 +289,21 @@ class Trainer:
             return {k: f"{v / max(count, 1):.4f}" for k, v in sums.items()}
 
         batches = self._batches(epoch)
+        short_batches = self._short_batches(epoch, len(batches))
         kind = "adv" if adversarial else "L1"
         desc = f"epoch {epoch}/{self.cfg.epochs} ({kind})"
-        for bi in progress(batches, total=len(batches), desc=desc, postfix=postfix):
+        for k, bi in enumerate(progress(batches, total=len(batches), desc=desc, postfix=postfix)):
             x = torch.from_numpy(self.train_x[bi]).to(self.device)
             y = torch.from_numpy(self.train_y[bi]).to(self.device)
+            short = None
+            if short_batches is not None:
+                si = short_batches[k]
+                short = (torch.from_numpy(self.short_x[si]).to(self.device),
+                         torch.from_numpy(self.short_y[si]).to(self.device))
             logs = {}
             if adversarial:
                 logs.update(self.discriminator_step(x, y))
-            logs.update(self.generator_step(x, y, adversarial))
+            logs.update(self.generator_step(x, y, adversarial, short))
             for k, v in logs.items():
                 sums[k] = sums.get(k, 0.0) + v
             count += 1
