@@ -148,7 +148,7 @@ def test_teacher_window_distils_the_teacher_on_short_windows_as_well(tmp_path):
     assert np.isfinite(logs["l1_short"]) and logs["l1_short"] > 0
     before = [p.detach().clone() for p in student.gen.parameters()]
     student.fit()
-    assert any((p - b).abs().max() > 0 for p, b in zip(student.gen.parameters(), before))
+    assert any((p - b).abs().max() > 0 for p, b in zip(student.gen.parameters(), before, strict=True))
     assert "train_l1_short" in student.history[-1]
     assert torch.load(tmp_path / "s" / "last.pt", weights_only=True)["config"]["teacher_window"] == 32
     with pytest.raises(ValueError, match="teacher_window=32.*needs a teacher"):
