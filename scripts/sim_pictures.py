@@ -8,6 +8,9 @@
   beside the two-hand LEAP scene (left hand pointing, right hand a fist).
 * ``sim_tracking.png``: commanded against simulated joint angles of the LEAP hand for a 60 Hz command
   stream (a sweep through the shapes above).
+* ``sim_allegro.png``: our Allegro Hand model (``sim/allegro_right.xml``) driven to a flat and a fist human
+  hand through the real pipeline, seen from below the palm, and the upper-body robot with it on the right
+  wrist (``sim/upper_body_allegro.xml``, the left wrist a flange), forearms forward, the right hand pointing.
 """
 
 from __future__ import annotations
@@ -108,6 +111,42 @@ def tracking_picture(out: Path) -> Path:
     )
 
 
+def allegro_picture(out: Path, size: tuple[int, int] = (300, 260), shadows: bool = True) -> Path:
+    from b2h_robot.retarget import HandPipeline
+    from b2h_robot.sim.render import SceneRenderer, save_png
+    from b2h_robot.sim.upper_body import ArmRetarget
+    from b2h_robot.skeleton.rotations import axis_rotation, matrix_to_aa
+
+    hand = "allegro_right"
+    sc = MujocoScene.for_hand(hand)
+    pipes = {hand: HandPipeline(hand)}
+    # no shadows here: seen from below, the shadow pass washes the picture out with the floor's back face
+    r = SceneRenderer(sc, width=size[0], height=size[1], shadows=False)
+    r._free.azimuth, r._free.elevation = 240.0, 30.0  # from below the palm (the hand hangs palm down)
+    r._free.distance *= 1.15  # the camera stays above the floor
+    panels = []
+    for shape in ("flat", "fist"):
+        drive_to(sc, pipes, _human_hands(shape, shape))
+        panels.append(_label(r.render(), f"{hand}: {shape}"))
+    r.close()
+    ub = MujocoScene.upper_body("allegro")
+    arms = np.zeros((6, 3))  # upper arms down along the body, forearms forward (as in the two-hand picture)
+    for side, sgn in ((0, 1.0), (1, -1.0)):
+        arms[2 + side] = matrix_to_aa(axis_rotation("z", np.array(-sgn * np.radians(75.0))))
+        arms[4 + side] = matrix_to_aa(axis_rotation("y", np.array(-sgn * np.radians(80.0))))
+    q_arms = ArmRetarget()(arms, np.zeros((2, 3)))
+    ub.set_arm_pose(q_arms)
+    ub_pipes = {hand: HandPipeline(hand)}
+    t = 0.0
+    for _ in range(90):
+        t += ub.dt_s
+        ub.step({hand: ub_pipes[hand].step(_human_hands("point", "point"), t).q_rad}, t_s=t, arms_rad=q_arms)
+    r = SceneRenderer(ub, width=size[0], height=size[1], camera="hands", shadows=shadows)
+    panels.append(_label(r.render(), "upper_body?hand=allegro: point"))
+    r.close()
+    return save_png(out, np.hstack(panels))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("docs/img"))
@@ -118,6 +157,7 @@ def main(argv: list[str] | None = None) -> int:
         shapes_grid(a.out / "sim_hands_shapes.png", shadows=not a.no_shadows),
         two_hands_picture(a.out / "sim_two_hands.png", shadows=not a.no_shadows),
         tracking_picture(a.out / "sim_tracking.png"),
+        allegro_picture(a.out / "sim_allegro.png", shadows=not a.no_shadows),
     ):
         print(f"wrote {p}")
     return 0

@@ -73,6 +73,20 @@ def test_single_hand_sink_tracks_commands_and_reports_metrics():
         s.write(_frame(90, [prof]))
 
 
+def test_a_profile_name_resolves_its_own_mjcf_in_sim():
+    """``mujoco:allegro_right`` loads sim/allegro_right.xml (no Menagerie needed), like ``mujoco:leap_right``."""
+    from b2h_robot.resources import resource_path
+
+    for name in ("allegro_right", "leap_right"):
+        s = from_uri(f"mujoco:{name}")
+        s.open()
+        assert s.hands == (name,)
+        assert s.scene.source == str(resource_path("sim", load_hand_profile(name).sim.mjcf))
+        s.close()
+    with pytest.raises(Exception, match="Menagerie"):
+        from_uri("mujoco:shadow_right").open()  # Shadow has no MJCF of ours
+
+
 def test_wrong_joint_names_are_refused_and_missing_commands_counted():
     prof = load_hand_profile("leap_right")
     s = from_uri("mujoco:leap_right")

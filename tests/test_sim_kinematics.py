@@ -114,3 +114,101 @@ def test_gripper_opening_separates_the_jaws():
         gaps.append(np.linalg.norm(sc.site_position("gripper_sts3215", "thumb_tip")
                                    - sc.site_position("gripper_sts3215", "index_tip")))
     assert gaps[0] < 0.01 < gaps[1] < gaps[2]
+
+
+# ------------------------------------------------------------------ Allegro Hand (sim/allegro_right.xml)
+AL = "allegro_right"
+AL_FINGERS = {"ff": "index", "mf": "middle", "rf": "ring"}
+
+
+def _al_tip(sc, site, **joints):
+    prof = sc.hand(AL).profile
+    q = prof.rest_rad.copy()
+    for j, v in joints.items():
+        q[prof.joint_index(j)] = v
+    assert np.all(q >= prof.lower_rad) and np.all(q <= prof.upper_rad), joints
+    return _tip(sc, AL, q, site)
+
+
+def test_allegro_layout_size_and_mass():
+    """Fingers along -X from a 95 mm palm, index on the thumb side (+Z), the thumb beside the palm at rest."""
+    sc = MujocoScene.for_hand(AL)
+    sc.reset()
+    s = {n: sc.site_in_hand_frame(AL, n) for n in ("index_tip", "middle_tip", "ring_tip", "thumb_tip", "middle_base")}
+    assert s["middle_tip"][0] == pytest.approx(-(0.095 + 0.0007 + 0.0164 + 0.054 + 0.0384 + 0.0387), abs=1e-6)
+    assert s["index_tip"][2] > s["middle_tip"][2] + 0.04 > s["ring_tip"][2] + 0.08
+    assert s["thumb_tip"][2] > 0.15 and s["thumb_tip"][0] > s["middle_base"][0]  # out to the thumb side
+    assert s["thumb_tip"][1] < 0.0  # rest thj0 = 0.3: already turned a little palm-ward
+    m = sc.model
+    palm = m.body("right/palm").id
+    assert m.body_subtreemass[palm] == pytest.approx(1.08, abs=0.005)  # the manual's ~1.08 kg
+
+
+@pytest.mark.parametrize("prefix", sorted(AL_FINGERS))
+def test_allegro_flexion_curls_each_finger_toward_the_palm(prefix):
+    sc = MujocoScene.for_hand(AL)
+    site = f"{AL_FINGERS[prefix]}_tip"
+    y0 = _al_tip(sc, site)[1]
+    for k in (1, 2, 3):
+        y_pos = _al_tip(sc, site, **{f"{prefix}j{k}": 0.8})[1]
+        y_neg = _al_tip(sc, site, **{f"{prefix}j{k}": -0.15})[1]
+        assert y_pos < y0 - 0.02 < y0 + 0.002 < y_neg, (k, y0, y_pos, y_neg)  # palm = -Y; negative: back
+
+
+@pytest.mark.parametrize("prefix", sorted(AL_FINGERS))
+def test_allegro_j0_turns_a_flexed_fingertip_toward_the_thumb(prefix):
+    """j0 turns the finger about its own long axis: positive swings a flexed tip to the thumb side (+Z)."""
+    sc = MujocoScene.for_hand(AL)
+    site = f"{AL_FINGERS[prefix]}_tip"
+    j0, j1 = f"{prefix}j0", f"{prefix}j1"
+    bent = _al_tip(sc, site, **{j1: 0.8})
+    plus = _al_tip(sc, site, **{j1: 0.8, j0: 0.3})
+    minus = _al_tip(sc, site, **{j1: 0.8, j0: -0.3})
+    assert plus[2] > bent[2] + 0.02 and minus[2] < bent[2] - 0.02, (bent, plus, minus)
+    # a straight finger rolls in place (the tip stays on the axis), as on the real hand
+    straight = _al_tip(sc, site)
+    np.testing.assert_allclose(_al_tip(sc, site, **{j0: 0.4}), straight, atol=1e-5)  # XML rounding
+
+
+def test_allegro_thumb_joints():
+    sc = MujocoScene.for_hand(AL)
+    prof = sc.hand(AL).profile
+    lo, hi = (float(b[prof.joint_index("thj0")]) for b in (prof.lower_rad, prof.upper_rad))
+    # thj0 swings the thumb from beside the palm to under it (-Y), toward the middle of the hand
+    beside, under = _al_tip(sc, "thumb_tip", thj0=lo), _al_tip(sc, "thumb_tip", thj0=hi)
+    assert under[1] < beside[1] - 0.08 and under[2] < beside[2] - 0.05, (beside, under)
+    # thj2, thj3 curl the thumb toward the fingers (-X)
+    x0 = _al_tip(sc, "thumb_tip")[0]
+    for j in ("thj2", "thj3"):
+        assert _al_tip(sc, "thumb_tip", **{j: 0.8})[0] < x0 - 0.02, j
+    # thj1 rolls the thumb: a straight thumb stays, a curled, opposed one turns toward the fingers' midline
+    np.testing.assert_allclose(_al_tip(sc, "thumb_tip", thj1=0.6), _al_tip(sc, "thumb_tip"), atol=1e-5)
+    curled = {"thj0": 1.1, "thj2": 0.6, "thj3": 0.6}
+    z0 = _al_tip(sc, "thumb_tip", **curled)[2]
+    assert _al_tip(sc, "thumb_tip", thj1=0.6, **curled)[2] < z0 - 0.02
+    # an opposed, curled thumb comes to the index fingertip's side of the palm when the index curls too
+    pinch_thumb = _al_tip(sc, "thumb_tip", thj0=1.3, thj1=0.9, thj2=0.6, thj3=0.6)
+    assert pinch_thumb[1] < sc.site_in_hand_frame(AL, "palm")[1] - 0.05
+
+
+def test_allegro_retargeted_flat_relaxed_fist_are_ordered():
+    """The real pipeline (joint-space map, safety stage) and servos: a fist curls nearer the palm than flat."""
+    from b2h_robot.retarget import HandPipeline
+    from b2h_robot.skeleton.anatomy import named_shape
+
+    sc = MujocoScene.for_hand(AL)
+    pipe = HandPipeline(AL)
+    palm = sc.site_in_hand_frame(AL, "palm")
+    dist, t = {}, 0.0
+    for shape in ("flat", "relaxed", "fist"):
+        hands = np.stack([named_shape(shape, 0), named_shape(shape, 1)])
+        for _ in range(90):
+            t += sc.dt_s
+            sc.step({AL: pipe.step(hands, t).q_rad}, t_s=t)
+        dist[shape] = {f: float(np.linalg.norm(sc.site_in_hand_frame(AL, f"{f}_tip") - palm))
+                       for f in ("index", "middle", "ring", "thumb")}  # fmt: skip
+    for f in ("index", "middle", "ring"):
+        d = [dist[s][f] for s in ("flat", "relaxed", "fist")]
+        assert d[0] > d[1] + 0.01 > d[2] + 0.05, (f, d)
+        assert d[2] < 0.08, (f, d)  # fist: the tip is back at the palm
+    assert dist["fist"]["thumb"] < dist["flat"]["thumb"] - 0.03, dist

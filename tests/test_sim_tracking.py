@@ -26,7 +26,7 @@ def sinusoid_targets(prof, t_s: float, freq_hz: float = 0.5, frac: float = 0.8) 
     return np.clip(prof.rest_rad + w * (q - prof.rest_rad), prof.lower_rad, prof.upper_rad)
 
 
-@pytest.mark.parametrize("hand", ["leap_right", "amazinghand_left", "gripper_sts3215"])
+@pytest.mark.parametrize("hand", ["leap_right", "amazinghand_left", "gripper_sts3215", "allegro_right"])
 def test_joints_track_60hz_commands_within_a_few_degrees(hand):
     sc = MujocoScene.for_hand(hand, dt_s=1 / 60)
     prof = sc.hand(hand).profile
@@ -76,7 +76,7 @@ def test_step_rejects_bad_targets_with_clear_errors():
     with pytest.raises(KeyError, match="leap_left"):
         sc.step({"leap_left": np.zeros(16)})
     with pytest.raises(SimModelError, match="Menagerie"):
-        MujocoScene.for_hand("shadow_right")  # simulation-only profile without an MJCF of ours
+        MujocoScene.for_hand("shadow_right")  # simulation-only profile without an MJCF of ours (Menagerie only)
 
 
 def test_two_hand_scene_steps_both_hands_independently():

@@ -182,7 +182,12 @@ def test_sink_drives_arms_and_hands_and_reports_tracking(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "hand, hands", [("gripper", ("gripper_sts3215",)), ("amazinghand", ("amazinghand_left", "amazinghand_right"))]
+    "hand, hands",
+    [
+        ("gripper", ("gripper_sts3215",)),
+        ("amazinghand", ("amazinghand_left", "amazinghand_right")),
+        ("allegro", ("allegro_right",)),  # right-hand profile only: the left wrist carries a flange
+    ],
 )
 def test_other_hands_at_the_wrists(hand, hands):
     s = from_uri(f"mujoco:upper_body?hand={hand}")

@@ -461,9 +461,15 @@ def _upper_body_models() -> dict:
     return UPPER_BODY_MODELS
 
 
+def _allegro_models() -> dict:
+    from b2h_robot.sim.allegro_xml import ALLEGRO_MODELS
+
+    return ALLEGRO_MODELS
+
+
 def all_models() -> dict:
     """Every generated file name -> its generator: the hand models, the two-hand scene, the upper bodies."""
-    return {**MODELS, **_upper_body_models()}
+    return {**MODELS, **_allegro_models(), **_upper_body_models()}
 
 
 def generate(out_dir: Path) -> list[Path]:

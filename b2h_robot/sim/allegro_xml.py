@@ -1,0 +1,188 @@
+"""Generator of ``sim/allegro_right.xml``: the Wonik Allegro Hand (v3/v4), right hand, in primitive geometry.
+
+Called by :mod:`b2h_robot.sim.build` (``python -m b2h_robot.sim.build`` writes every model; the staleness test
+compares the committed file with this output).  Frame: the canonical hand frame of every hand model of ours
+(origin at the wrist mount, palm normal -Y, fingers along -X, thumb side +Z; docs/conventions.md).  Joint names
+and limits come from ``hw/allegro_right.toml`` (the profile is the authority; the generator writes its limits
+into the joint ranges and actuator ctrlranges).
+
+Dimensions are the vendor's published kinematics of the Allegro Hand (Wonik Robotics: the user's manual and the
+kinematic description that ships with its ROS driver), turned into our frame:
+
+* palm 95 mm long (wrist mount to the finger bases), 113 mm wide, 40.8 mm thick, its centre 9.3 mm to the back
+  of the fingers' axis plane; hand mass ~1.08 kg (manual), here 0.42 kg palm and 0.165 kg per finger;
+* three fingers 43.5 mm apart (index on the thumb side), the index and ring fingers canted 5 deg outward in the
+  palm plane and their bases 2.2 mm nearer the wrist than the middle finger's;
+* per finger: joint 0 at the palm, joint 1 16.4 mm further, joint 2 54.0 mm beyond joint 1, joint 3 38.4 mm
+  beyond joint 2, the fingertip (a 12 mm radius dome) 38.7 mm beyond joint 3; links 19.6 mm (palm normal) by
+  27.5 mm (across);
+* thumb: joint 0 (``thj0``) 49 mm from the wrist mount, 19.3 mm to the thumb side and 18.2 mm to the back of
+  the finger plane, its axis along the hand's long axis (turned 5 deg in the palm plane); joint 1 30.4 mm
+  nearer the wrist, 5 mm palm-ward and 37.4 mm to the thumb side of joint 0; then 17.7 mm to joint 2, 51.4 mm
+  to joint 3 and 54.3 mm to the thumb tip (a 12 mm radius dome), all along the thumb, which at ``thj0 = 0``
+  points to the thumb side (+Z), 5 deg toward the wrist.
+
+Joint axes and signs (the vendor's):
+
+* ``<f>j0`` (f = ff, mf, rf) turns the finger about its own long axis at the palm: a straight finger rolls in
+  place, a flexed one swings its tip sideways; positive moves a flexed fingertip toward the thumb side.
+* ``<f>j1`` .. ``<f>j3``: flexion about the across-the-palm axis; positive curls toward the palm.
+* ``thj0``: about the hand's long axis; the thumb lies beside the palm at the low end of its range and swings
+  under the palm (opposition) as it grows.
+* ``thj1``: about the thumb's own long axis (a roll; it turns the plane the thumb curls in); positive turns the
+  curl toward the fingers.
+* ``thj2``, ``thj3``: flexion; positive curls the thumb toward the fingers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from b2h_robot.sim.build import _actuators, _f, _header, _ranges, _sensors, _v
+
+ALLEGRO_JOINTS = (
+    "ffj0", "ffj1", "ffj2", "ffj3",
+    "mfj0", "mfj1", "mfj2", "mfj3",
+    "rfj0", "rfj1", "rfj2", "rfj3",
+    "thj0", "thj1", "thj2", "thj3",
+)  # fmt: skip
+#: joint torque capped at ~0.7 N m (the manual's maximum joint torque); the real hand runs a torque-level PD of
+#: its own, these gains are ours: a 60 Hz command stream is tracked within ~1.5 deg against gravity
+#: (tests/test_sim_tracking.py: 0.7 deg RMS); a larger kv only adds lag
+SERVO_ALLEGRO = {"kp": 20.0, "kv": 0.3, "armature": 0.002, "damping": 0.05, "force": 0.7}
+
+_PALM_LEN, _PALM_HALF = 0.095, (0.0475, 0.0204, 0.0565)  # (along, normal, across) half sizes (m)
+_PALM_BACK_Y = 0.0093  # palm box centre behind the fingers' axis plane (+Y = back of the hand)
+_FINGER_PITCH = 0.0435
+_CANT_RAD = np.radians(5.0)  # index and ring canted outward in the palm plane
+_SIDE_SETBACK = 0.0022  # index and ring bases this much nearer the wrist than the middle finger's
+_SEG = {"j0_j1": 0.0164, "j1_j2": 0.054, "j2_j3": 0.0384, "j3_tip": 0.0387}
+_TIP_R = 0.012
+_LINK_HALF = (0.0098, 0.01375)  # link half sizes: palm normal, across
+_FINGERS = {"index": ("ff", 1.0), "middle": ("mf", 0.0), "ring": ("rf", -1.0)}  # name -> (prefix, side sign)
+# thumb (right hand, canonical frame, all joints at 0)
+_TH_BASE = np.array([-0.049, 0.0182, 0.0193])
+_TH_TILT_RAD = np.radians(5.0)
+_TH_A0 = np.array([np.cos(_TH_TILT_RAD), 0.0, -np.sin(_TH_TILT_RAD)])  # thj0 axis: the hand's long axis
+_TH_U = np.array([np.sin(_TH_TILT_RAD), 0.0, np.cos(_TH_TILT_RAD)])  # the thumb's direction at thj0 = 0
+_TH_J1 = np.array([0.0304, -0.005, 0.0374])  # thj1 from thj0
+_TH_SEG = {"j1_j2": 0.0177, "j2_j3": 0.0514, "j3_tip": 0.0543}
+_MASS = {"palm": 0.42, "base": 0.03, "proximal": 0.065, "medial": 0.04, "distal": 0.03}  # kg; 0.165 per finger
+
+
+def _box_along(d: np.ndarray, length: float, half_normal: float, half_across: float) -> str:
+    """Attributes of a box from 0 to ``length`` along ``d`` (unit, in the palm plane or along the thumb)."""
+    c = 0.5 * length * d
+    return f'type="box" pos="{_v(c)}" size="{_f(half_normal)} {_f(half_across)} {_f(length / 2)}" zaxis="{_v(d)}"'
+
+
+def _finger(name: str, prefix: str, sgn: float, rng: dict) -> list[str]:
+    d = np.array([-np.cos(_CANT_RAD * sgn), 0.0, np.sin(_CANT_RAD * sgn)])  # distal direction
+    flex = np.cross(d, (0.0, -1.0, 0.0))  # across the palm: positive curls d toward the palm (-Y)
+    base = np.array([-_PALM_LEN - 0.0007 + abs(sgn) * _SIDE_SETBACK, 0.0, sgn * _FINGER_PITCH])
+    j = {k: rng[f"{prefix}j{k}"] for k in range(4)}
+    hn, ha = _LINK_HALF
+    g = _SEG
+    tip_c = g["j3_tip"] - _TIP_R
+    ind = "      "
+
+    def jn(k: int, axis: np.ndarray, i: str) -> str:
+        return f'{i}<joint name="{prefix}j{k}" axis="{_v(axis)}" range="{_f(j[k][0])} {_f(j[k][1])}"/>'
+
+    def box(length: float, mat: str, m: float) -> str:
+        return f'<geom {_box_along(d, length, hn, ha)} material="{mat}" mass="{_f(m)}"/>'
+
+    i0, i1, i2, i3, i4 = (ind + "  " * k for k in range(5))
+    return [
+        f"{i0}<!-- {name} ({prefix}) -->",
+        f'{i0}<site name="{name}_base" pos="{_v(base + g["j0_j1"] * d)}"/>',
+        f'{i0}<body name="{prefix}_base" pos="{_v(base)}">',
+        jn(0, d, i1),
+        f"{i1}{box(g['j0_j1'], 'servo', _MASS['base'])}",
+        f'{i1}<body name="{prefix}_proximal" pos="{_v(g["j0_j1"] * d)}">',
+        jn(1, flex, i2),
+        f"{i2}{box(g['j1_j2'], 'link', _MASS['proximal'])}",
+        f'{i2}<body name="{prefix}_medial" pos="{_v(g["j1_j2"] * d)}">',
+        jn(2, flex, i3),
+        f"{i3}{box(g['j2_j3'], 'servo', _MASS['medial'])}",
+        f'{i3}<body name="{prefix}_distal" pos="{_v(g["j2_j3"] * d)}">',
+        jn(3, flex, i4),
+        f"{i4}{box(tip_c, 'link', _MASS['distal'] * 0.6)}",
+        f'{i4}<geom type="sphere" pos="{_v(tip_c * d)}" size="{_f(_TIP_R)}" material="tip" '
+        f'mass="{_f(_MASS["distal"] * 0.4)}"/>',
+        f'{i4}<site name="{name}_tip" pos="{_v(g["j3_tip"] * d)}"/>',
+        f"{i3}</body>",
+        f"{i2}</body>",
+        f"{i1}</body>",
+        f"{i0}</body>",
+    ]
+
+
+def _thumb(rng: dict) -> list[str]:
+    u, a0 = _TH_U, _TH_A0
+    flex = np.array([0.0, -1.0, 0.0])  # thj2, thj3: curl the thumb (+Z) toward the fingers (-X)
+    hn, ha = _LINK_HALF
+    s = _TH_SEG
+    tip_c = s["j3_tip"] - _TIP_R
+    j = {k: rng[f"thj{k}"] for k in range(4)}
+
+    def jn(k: int, axis: np.ndarray, i: str) -> str:
+        return f'{i}<joint name="thj{k}" axis="{_v(axis)}" range="{_f(j[k][0])} {_f(j[k][1])}"/>'
+
+    def box(length: float, mat: str, m: float) -> str:
+        return f'<geom {_box_along(u, length, hn, ha)} material="{mat}" mass="{_f(m)}"/>'
+
+    i0, i1, i2, i3, i4 = ("      " + "  " * k for k in range(5))
+    # the thumb's base block: from the thj0 axis out to thj1 (the motor housing on the back of the palm)
+    hub = 0.5 * _TH_J1
+    return [
+        f"{i0}<!-- thumb (th) -->",
+        f'{i0}<site name="thumb_base" pos="{_v(_TH_BASE)}"/>',
+        f'{i0}<body name="th_base" pos="{_v(_TH_BASE)}">',
+        jn(0, a0, i1),
+        f'{i1}<geom type="box" pos="{_v(hub)}" size="0.017 0.0179 0.02275" zaxis="{_v(u)}" material="servo" '
+        f'mass="{_f(_MASS["base"])}"/>',
+        f'{i1}<body name="th_proximal" pos="{_v(_TH_J1)}">',
+        jn(1, u, i2),
+        f"{i2}{box(s['j1_j2'], 'servo', _MASS['proximal'] * 0.4)}",
+        f'{i2}<body name="th_medial" pos="{_v(s["j1_j2"] * u)}">',
+        jn(2, flex, i3),
+        f"{i3}{box(s['j2_j3'], 'link', _MASS['proximal'] * 0.6 + _MASS['medial'] * 0.5)}",
+        f'{i3}<body name="th_distal" pos="{_v(s["j2_j3"] * u)}">',
+        jn(3, flex, i4),
+        f"{i4}{box(tip_c, 'servo', _MASS['medial'] * 0.5 + _MASS['distal'] * 0.6)}",
+        f'{i4}<geom type="sphere" pos="{_v(tip_c * u)}" size="{_f(_TIP_R)}" material="tip" '
+        f'mass="{_f(_MASS["distal"] * 0.4)}"/>',
+        f'{i4}<site name="thumb_tip" pos="{_v(s["j3_tip"] * u)}"/>',
+        f"{i3}</body>",
+        f"{i2}</body>",
+        f"{i1}</body>",
+        f"{i0}</body>",
+    ]
+
+
+def allegro_xml() -> str:
+    rng = _ranges("allegro_right")
+    hl, hn, ha = _PALM_HALF
+    L = _header("allegro_right", SERVO_ALLEGRO)
+    L += [
+        "  <worldbody>",
+        '    <body name="palm">',
+        f'      <geom name="palm" type="box" pos="{_v((-hl, _PALM_BACK_Y, 0.0))}" size="{_v((hl, hn, ha))}" '
+        f'material="palm" mass="{_f(_MASS["palm"])}"/>',
+        '      <geom name="wrist_mount" type="cylinder" pos="0.004 0.0093 0" zaxis="1 0 0" size="0.03 0.004" '
+        'material="servo" mass="0"/>',
+        f'      <site name="palm" pos="{_v((-hl, 0.0, 0.0))}"/>',
+        '      <site name="wrist" pos="0 0 0"/>',
+    ]
+    for name, (prefix, sgn) in _FINGERS.items():
+        L += _finger(name, prefix, sgn, rng)
+    L += _thumb(rng)
+    L += ["    </body>", "  </worldbody>"]
+    L += _actuators([(j, rng[j]) for j in ALLEGRO_JOINTS])
+    L += _sensors(list(ALLEGRO_JOINTS))
+    L.append("</mujoco>")
+    return "\n".join(L) + "\n"
+
+
+ALLEGRO_MODELS = {"allegro_right.xml": allegro_xml}
