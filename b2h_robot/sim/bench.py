@@ -15,7 +15,9 @@ import numpy as np
 
 from b2h_robot.sim.scene import MujocoScene
 
-SCENES = ("leap_right", "leap_left", "amazinghand_right", "amazinghand_left", "gripper_sts3215", "two_hands")
+SCENES = (
+    "leap_right", "leap_left", "amazinghand_right", "amazinghand_left", "gripper_sts3215", "allegro_right", "two_hands",
+)  # fmt: skip
 
 
 def sweep(prof, t_s: float, freq_hz: float = 0.5, frac: float = 0.8) -> np.ndarray:
