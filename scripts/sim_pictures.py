@@ -122,8 +122,9 @@ def allegro_picture(out: Path, size: tuple[int, int] = (300, 260), shadows: bool
     pipes = {hand: HandPipeline(hand)}
     # no shadows here: seen from below, the shadow pass washes the picture out with the floor's back face
     r = SceneRenderer(sc, width=size[0], height=size[1], shadows=False)
-    r._free.azimuth, r._free.elevation = 240.0, 30.0  # from below the palm (the hand hangs palm down)
-    r._free.distance *= 1.15  # the camera stays above the floor
+    cam = r.free_camera
+    cam.azimuth, cam.elevation = 240.0, 30.0  # from below the palm (the hand hangs palm down)
+    cam.distance *= 1.15  # the camera stays above the floor
     panels = []
     for shape in ("flat", "fist"):
         drive_to(sc, pipes, _human_hands(shape, shape))

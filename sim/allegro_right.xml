@@ -87,7 +87,7 @@
       <site name="thumb_base" pos="-0.049 0.0182 0.0193"/>
       <body name="th_base" pos="-0.049 0.0182 0.0193">
         <joint name="thj0" axis="0.99619 0 -0.08716" range="0.263 1.396"/>
-        <geom type="box" pos="0.0152 -0.0025 0.0187" size="0.017 0.0179 0.02275" zaxis="0.08716 0 0.99619" material="servo" mass="0.03"/>
+        <geom type="box" pos="0.0152 -0.0025 0.0187" size="0.015 0.015 0.02423" zaxis="0.62738 -0.10319 0.77184" material="servo" mass="0.03"/>
         <body name="th_proximal" pos="0.0304 -0.005 0.0374">
           <joint name="thj1" axis="0.08716 0 0.99619" range="-0.105 1.163"/>
           <geom type="box" pos="0.00077 0 0.00882" size="0.0098 0.01375 0.00885" zaxis="0.08716 0 0.99619" material="servo" mass="0.026"/>

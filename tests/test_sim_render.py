@@ -72,7 +72,11 @@ def test_single_hand_free_camera_frames_the_hand():
     except RuntimeError as e:
         pytest.skip(f"offscreen rendering unavailable: {e}")
     img = r.render()
+    # the free camera can be turned (the Allegro picture of scripts/sim_pictures.py looks from below the palm)
+    r.free_camera.azimuth += 90.0
+    turned = r.render()
     r.close()
+    assert np.abs(turned.astype(int) - img.astype(int)).mean() > 2.0
     # the hand (dark palm, light fingers) occupies the middle of the picture, not just sky and floor
     centre = img[30:60, 40:80].astype(int)
     assert centre.std() > 15

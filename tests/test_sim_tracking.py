@@ -130,3 +130,32 @@ def test_menagerie_root_errors_are_clear(tmp_path, monkeypatch):
         find_menagerie_root()
     with pytest.raises(FileNotFoundError, match="leap_hand"):
         MujocoScene.for_hand("leap_right", menagerie=True, menagerie_root=tmp_path)
+
+
+def test_allegro_loads_our_mjcf_by_default_and_a_menagerie_model_with_menagerie_1(tmp_path):
+    """The profile names both: sim/allegro_right.xml by default, ``wonik_allegro/right_hand.xml`` under a root.
+
+    No Allegro Menagerie model is available offline, so the Menagerie tree here holds a stand-in (our model with
+    the actuators renamed as Menagerie names them, ``ffa0`` ...): what is checked is the path resolution and the
+    identity joint map, bound through the actuators' joint transmissions.
+    """
+    import re
+
+    from b2h_robot.resources import resource_path
+
+    ours = MujocoScene.for_hand("allegro_right")
+    assert ours.source == str(resource_path("sim", "allegro_right.xml"))
+    model = tmp_path / "menagerie" / "wonik_allegro" / "right_hand.xml"
+    model.parent.mkdir(parents=True)
+    xml = resource_path("sim", "allegro_right.xml").read_text()
+    model.write_text(re.sub(r'<position name="(\w\w)j(\d)"', r'<position name="\1a\2"', xml))
+    sc = MujocoScene.for_hand("allegro_right", menagerie=True, menagerie_root=tmp_path / "menagerie")
+    assert sc.source == str(model)
+    m = sc.model
+    assert {m.actuator(i).name for i in range(m.nu)} >= {"right/ffa0", "right/tha3"}
+    prof = sc.hand("allegro_right").profile
+    q = prof.rest_rad.copy()
+    q[prof.joint_index("mfj1")] = 1.0
+    for _ in range(60):
+        sc.step({"allegro_right": q})
+    assert sc.joint_positions("allegro_right")[prof.joint_index("mfj1")] == pytest.approx(1.0, abs=0.03)

@@ -53,6 +53,7 @@ SERVO_ALLEGRO = {"kp": 20.0, "kv": 0.3, "armature": 0.002, "damping": 0.05, "for
 
 _PALM_LEN, _PALM_HALF = 0.095, (0.0475, 0.0204, 0.0565)  # (along, normal, across) half sizes (m)
 _PALM_BACK_Y = 0.0093  # palm box centre behind the fingers' axis plane (+Y = back of the hand)
+_MIDDLE_BASE_X = -(_PALM_LEN + 0.0007)  # the middle finger's joint 0, just beyond the palm's end
 _FINGER_PITCH = 0.0435
 _CANT_RAD = np.radians(5.0)  # index and ring canted outward in the palm plane
 _SIDE_SETBACK = 0.0022  # index and ring bases this much nearer the wrist than the middle finger's
@@ -79,7 +80,7 @@ def _box_along(d: np.ndarray, length: float, half_normal: float, half_across: fl
 def _finger(name: str, prefix: str, sgn: float, rng: dict) -> list[str]:
     d = np.array([-np.cos(_CANT_RAD * sgn), 0.0, np.sin(_CANT_RAD * sgn)])  # distal direction
     flex = np.cross(d, (0.0, -1.0, 0.0))  # across the palm: positive curls d toward the palm (-Y)
-    base = np.array([-_PALM_LEN - 0.0007 + abs(sgn) * _SIDE_SETBACK, 0.0, sgn * _FINGER_PITCH])
+    base = np.array([_MIDDLE_BASE_X + abs(sgn) * _SIDE_SETBACK, 0.0, sgn * _FINGER_PITCH])
     j = {k: rng[f"{prefix}j{k}"] for k in range(4)}
     hn, ha = _LINK_HALF
     g = _SEG
@@ -134,14 +135,14 @@ def _thumb(rng: dict) -> list[str]:
 
     i0, i1, i2, i3, i4 = ("      " + "  " * k for k in range(5))
     # the thumb's base block: from the thj0 axis out to thj1 (the motor housing on the back of the palm)
-    hub = 0.5 * _TH_J1
+    hub_len = float(np.linalg.norm(_TH_J1))
+    hub = f'type="box" pos="{_v(0.5 * _TH_J1)}" size="0.015 0.015 {_f(hub_len / 2)}" zaxis="{_v(_TH_J1 / hub_len)}"'
     return [
         f"{i0}<!-- thumb (th) -->",
         f'{i0}<site name="thumb_base" pos="{_v(_TH_BASE)}"/>',
         f'{i0}<body name="th_base" pos="{_v(_TH_BASE)}">',
         jn(0, a0, i1),
-        f'{i1}<geom type="box" pos="{_v(hub)}" size="0.017 0.0179 0.02275" zaxis="{_v(u)}" material="servo" '
-        f'mass="{_f(_MASS["base"])}"/>',
+        f'{i1}<geom {hub} material="servo" mass="{_f(_MASS["base"])}"/>',
         f'{i1}<body name="th_proximal" pos="{_v(_TH_J1)}">',
         jn(1, u, i2),
         f"{i2}{box(s['j1_j2'], 'servo', _MASS['proximal'] * 0.4)}",

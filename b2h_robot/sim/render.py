@@ -84,6 +84,12 @@ class SceneRenderer:
         cam.elevation = -25.0
         return cam
 
+    @property
+    def free_camera(self) -> Any:
+        """The free camera (``mujoco.MjvCamera``) when no named camera is used, else None; its ``azimuth``,
+        ``elevation`` (degrees) and ``distance`` (m) may be changed before :meth:`render`."""
+        return self._free
+
     def render(self) -> np.ndarray:
         self._r.update_scene(self.scene.data, camera=self._free if self._free is not None else self.camera_name)
         return self._r.render().copy()
