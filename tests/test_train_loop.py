@@ -96,6 +96,16 @@ def test_init_starts_a_new_run_from_weights_with_this_datas_statistics(tmp_path)
         wrong.init_from(tmp_path / "a" / "best.pt")
 
 
+def teacher_targets(teacher: Trainer, student: Trainer, xs: np.ndarray) -> np.ndarray:
+    """What the teacher's network computes on the student's standardised windows ``xs`` (N, C, T), standardised
+    with the student's statistics: the training targets distillation must give."""
+    s = student.stats
+    x_raw = xs.transpose(0, 2, 1) * s["std_x"] + s["mean_x"]
+    with torch.inference_mode():
+        y_raw = teacher.standardised_model().eval()(torch.from_numpy(x_raw.astype(np.float32))).numpy()
+    return ((y_raw - s["mean_y"]) / s["std_y"]).transpose(0, 2, 1)
+
+
 def test_teacher_outputs_replace_the_training_targets_and_validation_stays_on_ground_truth(tmp_path):
     teacher = Trainer(tiny_cfg(epochs=1), tiny_split(), tmp_path / "t")
     teacher.fit()
@@ -110,13 +120,8 @@ def test_teacher_outputs_replace_the_training_targets_and_validation_stays_on_gr
     assert np.abs(student.train_y - plain.train_y).mean() > 0.05
     np.testing.assert_array_equal(student.val_y, plain.val_y)
     # the targets are what the teacher's network computes on those windows (standardised with these statistics)
-    t = teacher.standardised_model().eval()
-    s = student.stats
-    x_raw = student.train_x[:4].transpose(0, 2, 1) * s["std_x"] + s["mean_x"]
-    with torch.inference_mode():
-        y_raw = t(torch.from_numpy(x_raw.astype(np.float32))).numpy()
-    want = ((y_raw - s["mean_y"]) / s["std_y"]).transpose(0, 2, 1)
-    np.testing.assert_allclose(student.train_y[:4], want, rtol=0, atol=2e-4)
+    np.testing.assert_allclose(student.train_y[:4], teacher_targets(teacher, student, student.train_x[:4]),
+                               rtol=0, atol=2e-4)  # fmt: skip
     student.fit()
     assert torch.load(tmp_path / "s" / "best.pt", weights_only=True)["config"]["teacher"] == str(ck)
     with pytest.raises(ValueError, match="--teacher.*arm input"):
@@ -134,13 +139,8 @@ def test_teacher_window_distils_the_teacher_on_short_windows_as_well(tmp_path):
     # which differ from the middle of its full-window outputs (what the streaming node sees at a window's end)
     np.testing.assert_array_equal(student.train_y, full.train_y)
     assert student.short_x.shape[1:] == (student.train_x.shape[1], 32) and len(student.short_x) > len(student.train_x)
-    t = teacher.standardised_model().eval()
-    s = student.stats
-    x_raw = student.short_x[:4].transpose(0, 2, 1) * s["std_x"] + s["mean_x"]
-    with torch.inference_mode():
-        y_raw = t(torch.from_numpy(x_raw.astype(np.float32))).numpy()
-    want = ((y_raw - s["mean_y"]) / s["std_y"]).transpose(0, 2, 1)
-    np.testing.assert_allclose(student.short_y[:4], want, rtol=0, atol=2e-4)
+    np.testing.assert_allclose(student.short_y[:4], teacher_targets(teacher, student, student.short_x[:4]),
+                               rtol=0, atol=2e-4)  # fmt: skip
     # one step reports and trains on both terms; an epoch runs and the checkpoint records the option
     x, y = (torch.from_numpy(a[:8]) for a in (student.train_x, student.train_y))
     short = tuple(torch.from_numpy(a[:8]) for a in (student.short_x, student.short_y))
