@@ -27,16 +27,16 @@
       <site name="index_base" pos="-0.10984 0 0.04493"/>
       <body name="ff_base" pos="-0.0935 0 0.0435">
         <joint name="ffj0" axis="-0.99619 0 0.08716" range="-0.47 0.47"/>
-        <geom type="box" pos="-0.00817 0 0.00071" size="0.0098 0.01375 0.0082" zaxis="-0.99619 0 0.08716" material="servo" mass="0.03"/>
+        <geom type="box" pos="-0.00817 0 0.00071" size="0.01375 0.0098 0.0082" xyaxes="0.08716 0 0.99619 0 1 0" material="servo" mass="0.03"/>
         <body name="ff_proximal" pos="-0.01634 0 0.00143">
           <joint name="ffj1" axis="0.08716 0 0.99619" range="-0.196 1.61"/>
-          <geom type="box" pos="-0.0269 0 0.00235" size="0.0098 0.01375 0.027" zaxis="-0.99619 0 0.08716" material="link" mass="0.065"/>
+          <geom type="box" pos="-0.0269 0 0.00235" size="0.01375 0.0098 0.027" xyaxes="0.08716 0 0.99619 0 1 0" material="link" mass="0.065"/>
           <body name="ff_medial" pos="-0.05379 0 0.00471">
             <joint name="ffj2" axis="0.08716 0 0.99619" range="-0.174 1.709"/>
-            <geom type="box" pos="-0.01913 0 0.00167" size="0.0098 0.01375 0.0192" zaxis="-0.99619 0 0.08716" material="servo" mass="0.04"/>
+            <geom type="box" pos="-0.01913 0 0.00167" size="0.01375 0.0098 0.0192" xyaxes="0.08716 0 0.99619 0 1 0" material="servo" mass="0.04"/>
             <body name="ff_distal" pos="-0.03825 0 0.00335">
               <joint name="ffj3" axis="0.08716 0 0.99619" range="-0.227 1.618"/>
-              <geom type="box" pos="-0.0133 0 0.00116" size="0.0098 0.01375 0.01335" zaxis="-0.99619 0 0.08716" material="link" mass="0.018"/>
+              <geom type="box" pos="-0.0133 0 0.00116" size="0.01375 0.0098 0.01335" xyaxes="0.08716 0 0.99619 0 1 0" material="link" mass="0.018"/>
               <geom type="sphere" pos="-0.0266 0 0.00233" size="0.012" material="tip" mass="0.012"/>
               <site name="index_tip" pos="-0.03855 0 0.00337"/>
             </body>
@@ -47,16 +47,16 @@
       <site name="middle_base" pos="-0.1121 0 0"/>
       <body name="mf_base" pos="-0.0957 0 0">
         <joint name="mfj0" axis="-1 0 0" range="-0.47 0.47"/>
-        <geom type="box" pos="-0.0082 0 0" size="0.0098 0.01375 0.0082" zaxis="-1 0 0" material="servo" mass="0.03"/>
+        <geom type="box" pos="-0.0082 0 0" size="0.01375 0.0098 0.0082" xyaxes="0 0 1 0 1 0" material="servo" mass="0.03"/>
         <body name="mf_proximal" pos="-0.0164 0 0">
           <joint name="mfj1" axis="0 0 1" range="-0.196 1.61"/>
-          <geom type="box" pos="-0.027 0 0" size="0.0098 0.01375 0.027" zaxis="-1 0 0" material="link" mass="0.065"/>
+          <geom type="box" pos="-0.027 0 0" size="0.01375 0.0098 0.027" xyaxes="0 0 1 0 1 0" material="link" mass="0.065"/>
           <body name="mf_medial" pos="-0.054 0 0">
             <joint name="mfj2" axis="0 0 1" range="-0.174 1.709"/>
-            <geom type="box" pos="-0.0192 0 0" size="0.0098 0.01375 0.0192" zaxis="-1 0 0" material="servo" mass="0.04"/>
+            <geom type="box" pos="-0.0192 0 0" size="0.01375 0.0098 0.0192" xyaxes="0 0 1 0 1 0" material="servo" mass="0.04"/>
             <body name="mf_distal" pos="-0.0384 0 0">
               <joint name="mfj3" axis="0 0 1" range="-0.227 1.618"/>
-              <geom type="box" pos="-0.01335 0 0" size="0.0098 0.01375 0.01335" zaxis="-1 0 0" material="link" mass="0.018"/>
+              <geom type="box" pos="-0.01335 0 0" size="0.01375 0.0098 0.01335" xyaxes="0 0 1 0 1 0" material="link" mass="0.018"/>
               <geom type="sphere" pos="-0.0267 0 0" size="0.012" material="tip" mass="0.012"/>
               <site name="middle_tip" pos="-0.0387 0 0"/>
             </body>
@@ -67,16 +67,16 @@
       <site name="ring_base" pos="-0.10984 0 -0.04493"/>
       <body name="rf_base" pos="-0.0935 0 -0.0435">
         <joint name="rfj0" axis="-0.99619 0 -0.08716" range="-0.47 0.47"/>
-        <geom type="box" pos="-0.00817 0 -0.00071" size="0.0098 0.01375 0.0082" zaxis="-0.99619 0 -0.08716" material="servo" mass="0.03"/>
+        <geom type="box" pos="-0.00817 0 -0.00071" size="0.01375 0.0098 0.0082" xyaxes="-0.08716 0 0.99619 0 1 0" material="servo" mass="0.03"/>
         <body name="rf_proximal" pos="-0.01634 0 -0.00143">
           <joint name="rfj1" axis="-0.08716 0 0.99619" range="-0.196 1.61"/>
-          <geom type="box" pos="-0.0269 0 -0.00235" size="0.0098 0.01375 0.027" zaxis="-0.99619 0 -0.08716" material="link" mass="0.065"/>
+          <geom type="box" pos="-0.0269 0 -0.00235" size="0.01375 0.0098 0.027" xyaxes="-0.08716 0 0.99619 0 1 0" material="link" mass="0.065"/>
           <body name="rf_medial" pos="-0.05379 0 -0.00471">
             <joint name="rfj2" axis="-0.08716 0 0.99619" range="-0.174 1.709"/>
-            <geom type="box" pos="-0.01913 0 -0.00167" size="0.0098 0.01375 0.0192" zaxis="-0.99619 0 -0.08716" material="servo" mass="0.04"/>
+            <geom type="box" pos="-0.01913 0 -0.00167" size="0.01375 0.0098 0.0192" xyaxes="-0.08716 0 0.99619 0 1 0" material="servo" mass="0.04"/>
             <body name="rf_distal" pos="-0.03825 0 -0.00335">
               <joint name="rfj3" axis="-0.08716 0 0.99619" range="-0.227 1.618"/>
-              <geom type="box" pos="-0.0133 0 -0.00116" size="0.0098 0.01375 0.01335" zaxis="-0.99619 0 -0.08716" material="link" mass="0.018"/>
+              <geom type="box" pos="-0.0133 0 -0.00116" size="0.01375 0.0098 0.01335" xyaxes="-0.08716 0 0.99619 0 1 0" material="link" mass="0.018"/>
               <geom type="sphere" pos="-0.0266 0 -0.00233" size="0.012" material="tip" mass="0.012"/>
               <site name="ring_tip" pos="-0.03855 0 -0.00337"/>
             </body>
@@ -90,13 +90,13 @@
         <geom type="box" pos="0.0152 -0.0025 0.0187" size="0.015 0.015 0.02423" zaxis="0.62738 -0.10319 0.77184" material="servo" mass="0.03"/>
         <body name="th_proximal" pos="0.0304 -0.005 0.0374">
           <joint name="thj1" axis="0.08716 0 0.99619" range="-0.105 1.163"/>
-          <geom type="box" pos="0.00077 0 0.00882" size="0.0098 0.01375 0.00885" zaxis="0.08716 0 0.99619" material="servo" mass="0.026"/>
+          <geom type="box" pos="0.00077 0 0.00882" size="0.01375 0.0098 0.00885" xyaxes="0.99619 0 -0.08716 0 1 0" material="servo" mass="0.026"/>
           <body name="th_medial" pos="0.00154 0 0.01763">
             <joint name="thj2" axis="0 -1 0" range="-0.189 1.644"/>
-            <geom type="box" pos="0.00224 0 0.0256" size="0.0098 0.01375 0.0257" zaxis="0.08716 0 0.99619" material="link" mass="0.059"/>
+            <geom type="box" pos="0.00224 0 0.0256" size="0.01375 0.0098 0.0257" xyaxes="0.99619 0 -0.08716 0 1 0" material="link" mass="0.059"/>
             <body name="th_distal" pos="0.00448 0 0.0512">
               <joint name="thj3" axis="0 -1 0" range="-0.162 1.719"/>
-              <geom type="box" pos="0.00184 0 0.02107" size="0.0098 0.01375 0.02115" zaxis="0.08716 0 0.99619" material="servo" mass="0.038"/>
+              <geom type="box" pos="0.00184 0 0.02107" size="0.01375 0.0098 0.02115" xyaxes="0.99619 0 -0.08716 0 1 0" material="servo" mass="0.038"/>
               <geom type="sphere" pos="0.00369 0 0.04214" size="0.012" material="tip" mass="0.012"/>
               <site name="thumb_tip" pos="0.00473 0 0.05409"/>
             </body>

@@ -72,9 +72,15 @@ _MASS = {"palm": 0.42, "base": 0.03, "proximal": 0.065, "medial": 0.04, "distal"
 
 
 def _box_along(d: np.ndarray, length: float, half_normal: float, half_across: float) -> str:
-    """Attributes of a box from 0 to ``length`` along ``d`` (unit, in the palm plane or along the thumb)."""
+    """Attributes of a box from 0 to ``length`` along ``d`` (unit, perpendicular to the palm normal).
+
+    The box's own axes are explicit: z along ``d``, y the back-of-hand normal (+Y), x = y cross z (across).
+    """
+    y = np.array([0.0, 1.0, 0.0])
+    x = np.cross(y, d)
     c = 0.5 * length * d
-    return f'type="box" pos="{_v(c)}" size="{_f(half_normal)} {_f(half_across)} {_f(length / 2)}" zaxis="{_v(d)}"'
+    return (f'type="box" pos="{_v(c)}" size="{_f(half_across)} {_f(half_normal)} {_f(length / 2)}" '
+            f'xyaxes="{_v(x)} {_v(y)}"')  # fmt: skip
 
 
 def _finger(name: str, prefix: str, sgn: float, rng: dict) -> list[str]:
