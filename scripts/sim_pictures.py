@@ -11,6 +11,10 @@
 * ``sim_allegro.png``: our Allegro Hand model (``sim/allegro_right.xml``) driven to a flat and a fist human
   hand through the real pipeline, seen from below the palm, and the upper-body robot with it on the right
   wrist (``sim/upper_body_allegro.xml``, the left wrist a flange), forearms forward, the right hand pointing.
+* ``sim_shadow.png``: the same for our Shadow Dexterous Hand model (``sim/shadow_right.xml``,
+  ``sim/upper_body_shadow.xml``), the flat hand seen from above its back, the fist from below its thumb side.
+
+``--only NAME`` (repeatable) draws just those pictures, e.g. ``--only sim_shadow``.
 """
 
 from __future__ import annotations
@@ -111,26 +115,39 @@ def tracking_picture(out: Path) -> Path:
     )
 
 
-def allegro_picture(out: Path, size: tuple[int, int] = (300, 260), shadows: bool = True) -> Path:
+#: free-camera (azimuth, elevation) in degrees of the flat and the fist panel: elevation > 0 looks from below
+FROM_BELOW = ((240.0, 30.0), (240.0, 30.0))
+
+
+def hand_model_picture(
+    out: Path,
+    hand: str,
+    upper_body_hand: str,
+    size: tuple[int, int] = (300, 260),
+    shadows: bool = True,
+    views: tuple[tuple[float, float], tuple[float, float]] = FROM_BELOW,
+) -> Path:
+    """``hand`` (a profile with its own MJCF) flat and fist (free camera at ``views``), and the upper body with it
+    (``upper_body?hand=upper_body_hand``), the right hand pointing."""
     from b2h_robot.retarget import HandPipeline
     from b2h_robot.sim.render import SceneRenderer, save_png
     from b2h_robot.sim.upper_body import ArmRetarget
     from b2h_robot.skeleton.rotations import axis_rotation, matrix_to_aa
 
-    hand = "allegro_right"
     sc = MujocoScene.for_hand(hand)
     pipes = {hand: HandPipeline(hand)}
     # no shadows here: seen from below, the shadow pass washes the picture out with the floor's back face
     r = SceneRenderer(sc, width=size[0], height=size[1], shadows=False)
     cam = r.free_camera
-    cam.azimuth, cam.elevation = 240.0, 30.0  # from below the palm (the hand hangs palm down)
-    cam.distance *= 1.15  # the camera stays above the floor
+    d0 = cam.distance
     panels = []
-    for shape in ("flat", "fist"):
+    for shape, (azimuth, elevation) in zip(("flat", "fist"), views, strict=True):
+        cam.azimuth, cam.elevation = azimuth, elevation  # elevation > 0: from below the palm (it hangs palm down)
+        cam.distance = d0 * (1.15 if elevation > 0 else 1.0)  # from below, the camera stays above the floor
         drive_to(sc, pipes, _human_hands(shape, shape))
         panels.append(_label(r.render(), f"{hand}: {shape}"))
     r.close()
-    ub = MujocoScene.upper_body("allegro")
+    ub = MujocoScene.upper_body(upper_body_hand)
     arms = np.zeros((6, 3))  # upper arms down along the body, forearms forward (as in the two-hand picture)
     for side, sgn in ((0, 1.0), (1, -1.0)):
         arms[2 + side] = matrix_to_aa(axis_rotation("z", np.array(-sgn * np.radians(75.0))))
@@ -143,24 +160,34 @@ def allegro_picture(out: Path, size: tuple[int, int] = (300, 260), shadows: bool
         t += ub.dt_s
         ub.step({hand: ub_pipes[hand].step(_human_hands("point", "point"), t).q_rad}, t_s=t, arms_rad=q_arms)
     r = SceneRenderer(ub, width=size[0], height=size[1], camera="hands", shadows=shadows)
-    panels.append(_label(r.render(), "upper_body?hand=allegro: point"))
+    panels.append(_label(r.render(), f"upper_body?hand={upper_body_hand}: point"))
     r.close()
     return save_png(out, np.hstack(panels))
+
+
+#: picture name -> how to draw it into a folder (with or without shadows)
+PICTURES = {
+    "sim_hands_shapes": lambda d, sh: shapes_grid(d / "sim_hands_shapes.png", shadows=sh),
+    "sim_two_hands": lambda d, sh: two_hands_picture(d / "sim_two_hands.png", shadows=sh),
+    "sim_tracking": lambda d, sh: tracking_picture(d / "sim_tracking.png"),
+    "sim_allegro": lambda d, sh: hand_model_picture(d / "sim_allegro.png", "allegro_right", "allegro", shadows=sh),
+    # flat from above the back of the hand (all five fingers and the thumb's 45 deg rest direction), fist from
+    # below its thumb side (the curled fingers under the palm)
+    "sim_shadow": lambda d, sh: hand_model_picture(
+        d / "sim_shadow.png", "shadow_right", "shadow", shadows=sh, views=((150.0, -35.0), (120.0, 20.0))
+    ),
+}
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("docs/img"))
     ap.add_argument("--no-shadows", action="store_true", help="faster rendering without the key light's shadow")
+    ap.add_argument("--only", choices=sorted(PICTURES), action="append", help="draw only these pictures")
     a = ap.parse_args(argv)
     a.out.mkdir(parents=True, exist_ok=True)
-    for p in (
-        shapes_grid(a.out / "sim_hands_shapes.png", shadows=not a.no_shadows),
-        two_hands_picture(a.out / "sim_two_hands.png", shadows=not a.no_shadows),
-        tracking_picture(a.out / "sim_tracking.png"),
-        allegro_picture(a.out / "sim_allegro.png", shadows=not a.no_shadows),
-    ):
-        print(f"wrote {p}")
+    for name in a.only or PICTURES:
+        print(f"wrote {PICTURES[name](a.out, not a.no_shadows)}")
     return 0
 
 

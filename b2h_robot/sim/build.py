@@ -467,9 +467,15 @@ def _allegro_models() -> dict:
     return ALLEGRO_MODELS
 
 
+def _shadow_models() -> dict:
+    from b2h_robot.sim.shadow_xml import SHADOW_MODELS
+
+    return SHADOW_MODELS
+
+
 def all_models() -> dict:
     """Every generated file name -> its generator: the hand models, the two-hand scene, the upper bodies."""
-    return {**MODELS, **_allegro_models(), **_upper_body_models()}
+    return {**MODELS, **_allegro_models(), **_shadow_models(), **_upper_body_models()}
 
 
 def generate(out_dir: Path) -> list[Path]:
