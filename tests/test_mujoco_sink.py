@@ -74,17 +74,26 @@ def test_single_hand_sink_tracks_commands_and_reports_metrics():
 
 
 def test_a_profile_name_resolves_its_own_mjcf_in_sim():
-    """``mujoco:allegro_right`` loads sim/allegro_right.xml (no Menagerie needed), like ``mujoco:leap_right``."""
+    """``mujoco:allegro_right`` / ``mujoco:shadow_right`` load sim/<name>.xml (no Menagerie needed), like
+    ``mujoco:leap_right``; a Shadow fist command reaches the simulated joints."""
     from b2h_robot.resources import resource_path
 
-    for name in ("allegro_right", "leap_right"):
+    for name in ("allegro_right", "shadow_right", "leap_right"):
         s = from_uri(f"mujoco:{name}")
         s.open()
         assert s.hands == (name,)
         assert s.scene.source == str(resource_path("sim", load_hand_profile(name).sim.mjcf))
+        if name == "shadow_right":
+            prof = load_hand_profile(name)
+            q = prof.rest_rad.copy()
+            q[prof.joint_index("rh_MFJ3")] = 1.0
+            for k in range(60):
+                cmd = RobotCommand(hand=name, joint_names=prof.joint_names, q_rad=q, t_s=k / 60)
+                s.write(NodeFrame(seq=k, t_s=k / 60, arms_aa=np.zeros((6, 3)), hands_aa=np.zeros((2, 16, 3)),
+                                  robot={name: cmd}, status="ok"))  # fmt: skip
+            mf = s.scene.joint_positions(name)[prof.joint_index("rh_MFJ3")]
+            assert mf == pytest.approx(1.0, abs=0.03)
         s.close()
-    with pytest.raises(Exception, match="Menagerie"):
-        from_uri("mujoco:shadow_right").open()  # Shadow has no MJCF of ours
 
 
 def test_wrong_joint_names_are_refused_and_missing_commands_counted():

@@ -112,11 +112,11 @@ def test_gripper_and_sim_only_profiles():
     g = load_hand_profile("gripper_sts3215")
     assert g.joint_names == ("grip",) and g.lower_rad[0] == 0.0
     assert g.bus.protocol == "feetech-sts" and g.actuators[0].ticks_per_turn == 4096
-    for name, first, mjcf in (("shadow_right", "rh_FFJ4", None), ("allegro_right", "ffj0", "allegro_right.xml")):
+    for name, first in (("shadow_right", "rh_FFJ4"), ("allegro_right", "ffj0")):
         p = load_hand_profile(name)
         assert p.sim_only and p.bus.protocol == "none" and not p.actuators
-        # Shadow: Menagerie only; Allegro: our sim/allegro_right.xml, its Menagerie model still named for menagerie=1
-        assert p.joint_names[0] == first and p.sim.menagerie and p.sim.mjcf == mjcf
+        # our sim/<name>.xml by default, the Menagerie model still named for menagerie=1
+        assert p.joint_names[0] == first and p.sim.menagerie and p.sim.mjcf == f"{name}.xml"
         with pytest.raises(ValueError, match="simulation-only"):
             p.actuator_ticks(p.rest_rad)
 

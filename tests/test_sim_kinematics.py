@@ -212,3 +212,142 @@ def test_allegro_retargeted_flat_relaxed_fist_are_ordered():
         assert d[0] > d[1] + 0.01 > d[2] + 0.05, (f, d)
         assert d[2] < 0.08, (f, d)  # fist: the tip is back at the palm
     assert dist["fist"]["thumb"] < dist["flat"]["thumb"] - 0.03, dist
+
+
+# ------------------------------------------------------------------ Shadow Dexterous Hand (sim/shadow_right.xml)
+SH = "shadow_right"
+SH_FINGERS = {"FF": "index", "MF": "middle", "RF": "ring", "LF": "pinky"}
+
+
+def _sh_tip(sc, site, **joints):
+    """``site`` in the hand frame with the profile's rest pose and ``joints`` (names without ``rh_``) set."""
+    prof = sc.hand(SH).profile
+    q = prof.rest_rad.copy()
+    for j, v in joints.items():
+        q[prof.joint_index(f"rh_{j}")] = v
+    assert np.all(q >= prof.lower_rad) and np.all(q <= prof.upper_rad), joints
+    return _tip(sc, SH, q, site)
+
+
+def test_shadow_layout_size_and_mass():
+    """Knuckles 95 / 99 / 95 / 86.5 mm from the wrist, 22 mm apart; 45 + 25 + 26 mm fingers; the thumb at 45 deg."""
+    sc = MujocoScene.for_hand(SH)
+    q0 = {j: 0.0 for j in ("FFJ2", "FFJ1", "MFJ2", "MFJ1", "RFJ2", "RFJ1", "LFJ5", "LFJ2", "LFJ1", "THJ4")}
+    base = {f: _sh_tip(sc, f"{f}_base", **q0) for f in SH_FINGERS.values()}
+    tip = {f: _sh_tip(sc, f"{f}_tip", **q0) for f in (*SH_FINGERS.values(), "thumb")}
+    for f, x, z in (("index", 0.095, 0.033), ("middle", 0.099, 0.011), ("ring", 0.095, -0.011),
+                    ("pinky", 0.0865, -0.033)):  # fmt: skip
+        np.testing.assert_allclose(base[f], [-x, 0.0, z], atol=1e-6, err_msg=f)
+        np.testing.assert_allclose(tip[f], [-(x + 0.045 + 0.025 + 0.026), 0.0, z], atol=1e-6, err_msg=f)
+    thumb = tip["thumb"] - _sh_tip(sc, "thumb_base", **q0)
+    assert np.linalg.norm(thumb) == pytest.approx(0.038 + 0.032 + 0.0275, abs=5e-5)  # XML rounding
+    # in the palm plane, 45 deg between the fingers' direction (-X) and the thumb side (+Z)
+    np.testing.assert_allclose(thumb / np.linalg.norm(thumb), [-np.sqrt(0.5), 0.0, np.sqrt(0.5)], atol=1e-4)
+    m = sc.model
+    assert m.body_subtreemass[m.body("right/palm").id] == pytest.approx(0.80, abs=0.005)  # hand without forearm
+
+
+@pytest.mark.parametrize("f", sorted(SH_FINGERS))
+def test_shadow_flexion_curls_each_finger_toward_the_palm(f):
+    sc = MujocoScene.for_hand(SH)
+    site = f"{SH_FINGERS[f]}_tip"
+    y0 = _sh_tip(sc, site)[1]
+    for k in (3, 2, 1):
+        y_pos = _sh_tip(sc, site, **{f"{f}J{k}": 0.8})[1]
+        assert y_pos < y0 - 0.01, (k, y0, y_pos)  # palm = -Y
+    assert _sh_tip(sc, site, **{f"{f}J3": -0.2})[1] > y0 + 0.01  # J3 can bend back (-15 deg)
+
+
+@pytest.mark.parametrize("f, sign", [("FF", -1.0), ("MF", -1.0), ("RF", 1.0), ("LF", 1.0)])
+def test_shadow_j4_abduction_directions(f, sign):
+    """Positive J4: FF, MF away from the thumb (FF toward the middle finger), RF, LF toward the thumb side (+Z)."""
+    sc = MujocoScene.for_hand(SH)
+    site = f"{SH_FINGERS[f]}_tip"
+    z0 = _sh_tip(sc, site)[2]
+    dz = _sh_tip(sc, site, **{f"{f}J4": 0.3})[2] - z0
+    assert sign * dz > 0.02, dz
+    assert -sign * (_sh_tip(sc, site, **{f"{f}J4": -0.3})[2] - z0) > 0.02
+    if f == "FF":  # toward the middle finger: the two tips come closer
+        mid = _sh_tip(sc, "middle_tip")
+        assert np.linalg.norm(_sh_tip(sc, site, FFJ4=0.3) - mid) < np.linalg.norm(_sh_tip(sc, site) - mid) - 0.01
+
+
+def test_shadow_lfj5_cups_the_palm():
+    """LFJ5 lifts the little finger's metacarpal palm-ward and toward the thumb side."""
+    sc = MujocoScene.for_hand(SH)
+    for site in ("pinky_base", "pinky_tip"):
+        a, b = _sh_tip(sc, site, LFJ5=0.0), _sh_tip(sc, site, LFJ5=0.7)
+        assert b[1] < a[1] - 0.015 and b[2] > a[2] + 0.005, (site, a, b)
+    # the other fingers do not move
+    np.testing.assert_allclose(_sh_tip(sc, "ring_tip", LFJ5=0.7), _sh_tip(sc, "ring_tip", LFJ5=0.0), atol=1e-9)
+
+
+def test_shadow_thumb_joints():
+    sc = MujocoScene.for_hand(SH)
+    palm = sc.site_in_hand_frame(SH, "palm")
+    rest = _sh_tip(sc, "thumb_tip", THJ4=0.0)
+    # THJ4 lifts the thumb out of the palm plane to the palm side (abduction into opposition)
+    lifted = _sh_tip(sc, "thumb_tip", THJ4=1.2)
+    assert lifted[1] < rest[1] - 0.07, (rest, lifted)
+    # THJ3 (+-12 deg) turns the same way, a little
+    assert _sh_tip(sc, "thumb_tip", THJ3=0.2)[1] < _sh_tip(sc, "thumb_tip")[1] - 0.005
+    # THJ5 rotates about the thumb's rest direction: a flat thumb barely moves, a lifted one swings across
+    # the palm toward the fingers (-Z) when positive, away when negative
+    assert np.linalg.norm(_sh_tip(sc, "thumb_tip", THJ4=0.0, THJ5=0.7) - rest) < 1e-6
+    toward = _sh_tip(sc, "thumb_tip", THJ4=1.2, THJ5=0.7)
+    away = _sh_tip(sc, "thumb_tip", THJ4=1.2, THJ5=-0.7)
+    assert toward[2] < lifted[2] - 0.03 < away[2] - 0.06, (lifted, toward, away)
+    # THJ2, THJ1 curl the thumb toward the fingers: in the palm plane toward the first finger's side at THJ4 = 0,
+    # back toward the palm face when it is opposed
+    index_base = sc.site_in_hand_frame(SH, "index_base")
+    for j in ("THJ2", "THJ1"):
+        curled = _sh_tip(sc, "thumb_tip", THJ4=0.0, **{j: 0.6})
+        assert np.linalg.norm(curled - index_base) < np.linalg.norm(rest - index_base) - 0.01, j
+        opp = _sh_tip(sc, "thumb_tip", THJ4=1.2, THJ5=0.7, **{j: 0.6})
+        assert np.linalg.norm(opp - palm) < np.linalg.norm(toward - palm) - 0.005, j
+
+
+@pytest.mark.parametrize(
+    "finger, pose",
+    [
+        ("index", {"THJ5": 0.26, "THJ4": 1.09, "THJ3": -0.16, "THJ2": 0.09, "THJ1": 0.99,
+                   "FFJ3": 0.79, "FFJ2": 1.45, "FFJ1": 0.13}),
+        ("middle", {"THJ5": 0.77, "THJ4": 1.14, "THJ3": -0.1, "THJ2": 0.44, "THJ1": 0.05,
+                    "MFJ3": 0.33, "MFJ2": 1.51, "MFJ1": 0.95}),
+        ("ring", {"THJ5": 0.98, "THJ4": 1.22, "THJ3": 0.2, "THJ2": -0.03, "THJ1": 0.93,
+                  "RFJ3": 0.5, "RFJ2": 1.44, "RFJ1": 1.5}),
+        ("pinky", {"THJ5": 0.93, "THJ4": 1.2, "THJ3": 0.2, "THJ2": 0.23, "THJ1": -0.26,
+                   "LFJ5": 0.76, "LFJ3": -0.17, "LFJ2": 1.17, "LFJ1": 1.55}),
+    ],
+)  # fmt: skip
+def test_shadow_thumb_opposes_every_finger(finger, pose):
+    """The thumb tip meets each fingertip within the joint ranges (the little finger needs LFJ5's cupping)."""
+    sc = MujocoScene.for_hand(SH)
+    gap = np.linalg.norm(_sh_tip(sc, "thumb_tip", **pose) - _sh_tip(sc, f"{finger}_tip", **pose))
+    assert gap < 0.005, gap
+    if finger == "pinky":
+        flat_palm = {**pose, "LFJ5": 0.0}
+        assert np.linalg.norm(_sh_tip(sc, "thumb_tip", **flat_palm) - _sh_tip(sc, "pinky_tip", **flat_palm)) > 0.03
+
+
+def test_shadow_retargeted_flat_relaxed_fist_are_ordered():
+    """The real pipeline (joint-space map, safety stage) and servos: a fist curls nearer the palm than flat."""
+    from b2h_robot.retarget import HandPipeline
+    from b2h_robot.skeleton.anatomy import named_shape
+
+    sc = MujocoScene.for_hand(SH)
+    pipe = HandPipeline(SH)
+    palm = sc.site_in_hand_frame(SH, "palm")
+    dist, t = {}, 0.0
+    for shape in ("flat", "relaxed", "fist"):
+        hands = np.stack([named_shape(shape, 0), named_shape(shape, 1)])
+        for _ in range(90):
+            t += sc.dt_s
+            sc.step({SH: pipe.step(hands, t).q_rad}, t_s=t)
+        dist[shape] = {f: float(np.linalg.norm(sc.site_in_hand_frame(SH, f"{f}_tip") - palm))
+                       for f in ("index", "middle", "ring", "pinky", "thumb")}  # fmt: skip
+    for f in ("index", "middle", "ring", "pinky"):
+        d = [dist[s][f] for s in ("flat", "relaxed", "fist")]
+        assert d[0] > d[1] + 0.005 > d[2] + 0.05, (f, d)
+        assert d[2] < 0.06, (f, d)  # fist: the tip is back at the palm
+    assert dist["flat"]["thumb"] > dist["relaxed"]["thumb"] > dist["fist"]["thumb"] + 0.02, dist

@@ -14,7 +14,10 @@ from b2h_robot.resources import resource_dir, resource_path  # noqa: E402
 from b2h_robot.sim import build  # noqa: E402
 from b2h_robot.sim.scene import MujocoScene, SimModelError, bind_hand  # noqa: E402
 
-HANDS = ["leap_right", "leap_left", "amazinghand_right", "amazinghand_left", "gripper_sts3215", "allegro_right"]
+HANDS = [
+    "leap_right", "leap_left", "amazinghand_right", "amazinghand_left", "gripper_sts3215", "allegro_right",
+    "shadow_right",
+]  # fmt: skip
 
 
 def _raw(name: str):

@@ -1,5 +1,6 @@
 """Lockstep stepping and tracking of commands at 60 Hz; Menagerie loading with a checked joint map."""
 
+import dataclasses
 import os
 from pathlib import Path
 
@@ -10,6 +11,7 @@ import pytest
 
 pytest.importorskip("mujoco", reason="the [sim] extra (mujoco) is not installed")
 
+from b2h_robot.profiles import load_hand_profile  # noqa: E402
 from b2h_robot.sim.scene import MujocoScene, SimModelError  # noqa: E402
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
@@ -26,7 +28,7 @@ def sinusoid_targets(prof, t_s: float, freq_hz: float = 0.5, frac: float = 0.8) 
     return np.clip(prof.rest_rad + w * (q - prof.rest_rad), prof.lower_rad, prof.upper_rad)
 
 
-@pytest.mark.parametrize("hand", ["leap_right", "amazinghand_left", "gripper_sts3215", "allegro_right"])
+@pytest.mark.parametrize("hand", ["leap_right", "amazinghand_left", "gripper_sts3215", "allegro_right", "shadow_right"])
 def test_joints_track_60hz_commands_within_a_few_degrees(hand):
     sc = MujocoScene.for_hand(hand, dt_s=1 / 60)
     prof = sc.hand(hand).profile
@@ -75,8 +77,11 @@ def test_step_rejects_bad_targets_with_clear_errors():
         sc.step({"leap_right": np.full(16, np.nan)})
     with pytest.raises(KeyError, match="leap_left"):
         sc.step({"leap_left": np.zeros(16)})
+    # a simulation-only profile without an MJCF of ours (Menagerie only) is pointed to Menagerie
+    shadow = load_hand_profile("shadow_right")
+    menagerie_only = dataclasses.replace(shadow, sim=dataclasses.replace(shadow.sim, mjcf=None))
     with pytest.raises(SimModelError, match="Menagerie"):
-        MujocoScene.for_hand("shadow_right")  # simulation-only profile without an MJCF of ours (Menagerie only)
+        MujocoScene.for_hand(menagerie_only)
 
 
 def test_two_hand_scene_steps_both_hands_independently():

@@ -187,6 +187,7 @@ def test_sink_drives_arms_and_hands_and_reports_tracking(tmp_path):
         ("gripper", ("gripper_sts3215",)),
         ("amazinghand", ("amazinghand_left", "amazinghand_right")),
         ("allegro", ("allegro_right",)),  # right-hand profile only: the left wrist carries a flange
+        ("shadow", ("shadow_right",)),  # the same
     ],
 )
 def test_other_hands_at_the_wrists(hand, hands):
@@ -196,6 +197,13 @@ def test_other_hands_at_the_wrists(hand, hands):
     for k in range(30):
         s.write(_frame(k, 60, hands, _waving))
     m = s.metrics()
+    if hand == "shadow":
+        # the hand continues the forearm: elbow -> wrist -> the middle fingertip ~0.2 m further on
+        d = s.scene.data
+        elbow, wrist = (d.site(f"right_{n}").xpos for n in ("elbow", "wrist"))
+        tip = s.scene.site_position("shadow_right", "middle_tip")
+        fore = (wrist - elbow) / np.linalg.norm(wrist - elbow)
+        assert 0.18 < (tip - wrist) @ fore < 0.25, (tip - wrist) @ fore
     s.close()
     assert set(m["tracking"]) == set(hands) and m["missing_commands"] == 0
 

@@ -71,6 +71,12 @@ def _f(v: float) -> str:
     return "0" if s in ("-0", "") else s
 
 
+def _fr(v: float) -> str:
+    """A joint limit: 7 decimals, so a profile's limits (e.g. 0.349066) survive the round trip."""
+    s = f"{v:.7f}".rstrip("0").rstrip(".")
+    return "0" if s in ("-0", "") else s
+
+
 def _v(a) -> str:
     return " ".join(_f(float(x)) for x in a)
 
@@ -118,7 +124,7 @@ def _header(model: str, servo: dict) -> list[str]:
 def _actuators(joints: list[tuple[str, tuple[float, float]]]) -> list[str]:
     out = ["  <actuator>"]
     for name, (lo, hi) in joints:
-        out.append(f'    <position name="{name}" joint="{name}" ctrlrange="{_f(lo)} {_f(hi)}"/>')
+        out.append(f'    <position name="{name}" joint="{name}" ctrlrange="{_fr(lo)} {_fr(hi)}"/>')
     out.append("  </actuator>")
     return out
 

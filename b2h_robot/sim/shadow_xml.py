@@ -49,7 +49,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from b2h_robot.sim.build import _actuators, _f, _header, _ranges, _sensors, _v
+from b2h_robot.sim.build import _actuators, _f, _fr, _header, _ranges, _sensors, _v
 
 SHADOW_JOINTS = (
     "rh_FFJ4", "rh_FFJ3", "rh_FFJ2", "rh_FFJ1",
@@ -105,7 +105,7 @@ def _finger(name: str, prefix: str, base: np.ndarray, rng: dict, ind: str) -> li
     def jn(k: int, axis, i: str) -> str:
         n = f"rh_{P}J{k}"
         lo, hi = rng[n]
-        return f'{i}<joint name="{n}" axis="{_v(axis)}" range="{_f(lo)} {_f(hi)}"/>'
+        return f'{i}<joint name="{n}" axis="{_v(axis)}" range="{_fr(lo)} {_fr(hi)}"/>'
 
     i0, i1, i2, i3, i4 = (ind + "  " * k for k in range(5))
     s, r = _SEG, _RADIUS
@@ -140,7 +140,7 @@ def _little_finger(rng: dict) -> list[str]:
     return [
         f"{ind}<!-- little finger (LF): metacarpal LFJ5, then J4..J1 -->",
         f'{ind}<body name="lf_metacarpal" pos="{_v(_LF_J5)}">',
-        f'{ind}  <joint name="rh_LFJ5" axis="{_v(_LF_J5_AXIS)}" range="{_f(lo)} {_f(hi)}"/>',
+        f'{ind}  <joint name="rh_LFJ5" axis="{_v(_LF_J5_AXIS)}" range="{_fr(lo)} {_fr(hi)}"/>',
         f'{ind}  <geom type="box" pos="{_v(box_c)}" size="{_f(0.5 * _LF_META - 0.003)} {_f(_PALM_HALF_Y)} {_f(half)}" '
         f'material="palm" mass="{_f(_MASS["lf_metacarpal"])}"/>',
         *_finger("pinky", "lf", np.array([-_LF_META, 0.0, 0.0]), rng, ind + "  "),
@@ -155,7 +155,7 @@ def _thumb(rng: dict) -> list[str]:
 
     def jn(n: str, axis, i: str) -> str:
         lo, hi = rng[f"rh_{n}"]
-        return f'{i}<joint name="rh_{n}" axis="{_v(axis)}" range="{_f(lo)} {_f(hi)}"/>'
+        return f'{i}<joint name="rh_{n}" axis="{_v(axis)}" range="{_fr(lo)} {_fr(hi)}"/>'
 
     i0, i1, i2, i3, i4, i5 = ("      " + "  " * k for k in range(6))
     hub = (f'<geom type="cylinder" size="0.0095 0.009" zaxis="{_v(b)}" material="servo" '
