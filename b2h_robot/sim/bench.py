@@ -16,7 +16,8 @@ import numpy as np
 from b2h_robot.sim.scene import MujocoScene
 
 SCENES = (
-    "leap_right", "leap_left", "amazinghand_right", "amazinghand_left", "gripper_sts3215", "allegro_right", "two_hands",
+    "leap_right", "leap_left", "amazinghand_right", "amazinghand_left", "gripper_sts3215", "allegro_right",
+    "shadow_right", "two_hands",
 )  # fmt: skip
 
 

@@ -332,8 +332,8 @@ class MujocoScene:
 
     @classmethod
     def upper_body(cls, hand: str = "leap", *, dt_s: float = DEFAULT_DT_S, substeps: int | None = None) -> MujocoScene:
-        """``sim/upper_body_<hand>.xml``: the upper-body robot, ``hand`` (leap, amazinghand, gripper, allegro) at
-        the wrists."""
+        """``sim/upper_body_<hand>.xml``: the upper-body robot, ``hand`` (leap, amazinghand, gripper, allegro,
+        shadow) at the wrists."""
         mj = mujoco()
         from b2h_robot.sim.upper_body_xml import UPPER_BODY_HANDS, upper_body_file
 

@@ -2,14 +2,14 @@
 
 ``SCENE`` is
 
-* ``upper_body`` (with ``hand=leap`` (default), ``amazinghand``, ``gripper`` or ``allegro``): the upper-body robot of
-  ``sim/upper_body_<hand>.xml``.  Its 18 arm joints follow the frame's input arms and predicted wrists
-  (:class:`b2h_robot.sim.upper_body.ArmRetarget`, clamped to the joint ranges), its hands follow
-  ``NodeFrame.robot[<profile>]`` (``leap_left`` / ``leap_right``, ..., the gripper and the Allegro hand on the right
-  wrist only);
+* ``upper_body`` (with ``hand=leap`` (default), ``amazinghand``, ``gripper``, ``allegro`` or ``shadow``): the
+  upper-body robot of ``sim/upper_body_<hand>.xml``.  Its 18 arm joints follow the frame's input arms and
+  predicted wrists (:class:`b2h_robot.sim.upper_body.ArmRetarget`, clamped to the joint ranges), its hands
+  follow ``NodeFrame.robot[<profile>]`` (``leap_left`` / ``leap_right``, ..., the gripper, the Allegro and the
+  Shadow hand on the right wrist only);
 * ``two_hands`` (``sim/scene_two_hands.xml``: both LEAP hands in front of a fixed torso);
-* a hand profile name (``leap_right``, ``amazinghand_left``, ``gripper_sts3215``, ``allegro_right``: the profile's
-  ``sim.mjcf`` in ``sim/``; with ``menagerie=1`` its Menagerie model, e.g. ``shadow_right``).
+* a hand profile name (``leap_right``, ``amazinghand_left``, ``gripper_sts3215``, ``allegro_right``,
+  ``shadow_right``: the profile's ``sim.mjcf`` in ``sim/``; with ``menagerie=1`` its Menagerie model).
 
 :attr:`MujocoSink.hands` lists every profile the sink consumes; :attr:`MujocoSink.hand` is that profile for a
 one-hand sink and None otherwise (the node builds one retargeting pipeline, safety stage included, per name
@@ -26,7 +26,7 @@ error.  Options:
 ``fps``         video frame rate (default 30; the sim is sampled every ``rate / fps`` ticks)
 ``width``       ``height``: size of the simulated view in pixels (default 640 x 480)
 ``hand``        upper_body only: the hands at the wrists, ``leap`` (default), ``amazinghand``, ``gripper``,
-                ``allegro``
+                ``allegro``, ``shadow``
 ``camera``      a camera of the model (upper_body: ``front`` (default), ``straight``, ``hands``; two_hands:
                 ``three_quarter`` (default), ``front``, ``close``, ``top``)
 ``compose``     1 (default) adds the stick figure of the input arms and predicted hands: beside the
