@@ -164,3 +164,36 @@ def test_allegro_loads_our_mjcf_by_default_and_a_menagerie_model_with_menagerie_
     for _ in range(60):
         sc.step({"allegro_right": q})
     assert sc.joint_positions("allegro_right")[prof.joint_index("mfj1")] == pytest.approx(1.0, abs=0.03)
+
+
+def test_shadow_loads_our_mjcf_by_default_and_a_menagerie_model_with_menagerie_1(tmp_path):
+    """sim/shadow_right.xml by default; ``shadow_hand/right_hand.xml`` under a Menagerie root with menagerie=1.
+
+    No Shadow Menagerie model is available offline: the tree holds stand-ins made from our model.  One drives
+    every joint through its own actuator (it loads, through the identity joint map); one drives FF's J1 and J2
+    through a single tendon actuator, as the real hand (and Menagerie) couple them: it is refused, naming both.
+    """
+    import re
+
+    from b2h_robot.resources import resource_path
+
+    ours = MujocoScene.for_hand("shadow_right")
+    assert ours.source == str(resource_path("sim", "shadow_right.xml"))
+    root = tmp_path / "menagerie"
+    model = root / "shadow_hand" / "right_hand.xml"
+    model.parent.mkdir(parents=True)
+    xml = resource_path("sim", "shadow_right.xml").read_text()
+    model.write_text(re.sub(r'<position name="rh_(\w+)"', r'<position name="rh_A_\1"', xml))
+    sc = MujocoScene.for_hand("shadow_right", menagerie=True, menagerie_root=root)
+    assert sc.source == str(model)
+    assert "right/rh_A_THJ4" in {sc.model.actuator(i).name for i in range(sc.model.nu)}
+    coupled = re.sub(r'\s*<position name="rh_FFJ[12]"[^>]*/>', "", xml)
+    coupled = coupled.replace(
+        "  <actuator>",
+        '  <tendon>\n    <fixed name="rh_T_FFJ0"><joint joint="rh_FFJ1" coef="1"/><joint joint="rh_FFJ2" coef="1"/>'
+        "</fixed>\n  </tendon>\n  <actuator>\n"
+        '    <position name="rh_A_FFJ0" tendon="rh_T_FFJ0" ctrlrange="0 3.1416"/>',
+    )
+    model.write_text(coupled)
+    with pytest.raises(SimModelError, match=r"no actuator drives joint\(s\) .*rh_FFJ2.*rh_FFJ1"):
+        MujocoScene.for_hand("shadow_right", menagerie=True, menagerie_root=root)
