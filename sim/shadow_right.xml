@@ -19,8 +19,8 @@
   </asset>
   <worldbody>
     <body name="palm">
-      <geom name="palm" type="box" pos="-0.044 0 0.0105" size="0.044 0.011 0.033" material="palm" mass="0.27911"/>
-      <geom name="palm_heel" type="box" pos="-0.01035 0 -0.033" size="0.01035 0.011 0.0105" material="palm" mass="0.02089"/>
+      <geom name="palm" type="box" pos="-0.044 0 0.00925" size="0.044 0.011 0.03275" material="palm" mass="0.28131"/>
+      <geom name="palm_heel" type="box" pos="-0.01035 0 -0.03275" size="0.01035 0.011 0.00925" material="palm" mass="0.01869"/>
       <geom name="wrist_wrj1" type="cylinder" pos="0.006 0 0" size="0.013 0.03" zaxis="0 0 1" material="servo" mass="0.05"/>
       <geom name="wrist_wrj2" type="cylinder" pos="0.034 0 0" size="0.014 0.014" zaxis="0 1 0" material="servo" mass="0.05"/>
       <site name="palm" pos="-0.05 0 0"/>
@@ -85,7 +85,7 @@
       <!-- little finger (LF): metacarpal LFJ5, then J4..J1 -->
       <body name="lf_metacarpal" pos="-0.0207 0 -0.033">
         <joint name="rh_LFJ5" axis="-0.81915 0 0.57358" range="0 0.785398"/>
-        <geom type="box" pos="-0.0329 0 0" size="0.0299 0.011 0.0105" material="palm" mass="0.03"/>
+        <geom type="box" pos="-0.0329 0 0" size="0.0299 0.011 0.0095" material="palm" mass="0.03"/>
         <!-- pinky (LF) -->
         <site name="pinky_base" pos="-0.0658 0 0"/>
         <body name="lf_knuckle" pos="-0.0658 0 0">

@@ -14,7 +14,9 @@ anyone's is copied:
 * the knuckles (J4 and J3 axes, which cross) 95 mm from the wrist for the first (FF) and ring (RF) fingers,
   99 mm for the middle finger (MF), 22 mm apart across the palm (FF 33 mm to the thumb side of the palm's
   centre line, MF 11 mm, RF -11 mm, the little finger (LF) -33 mm);
-* per finger: proximal phalanx 45 mm (J3 to J2), middle 25 mm (J2 to J1), distal 26 mm (J1 to the tip);
+* per finger: proximal phalanx 45 mm (J3 to J2), middle 25 mm (J2 to J1), distal 26 mm (J1 to the tip; the
+  spec's overall "tip of finger to middle of knuckle" is 100 mm, the pad reaching a few mm beyond the
+  kinematic tip point, where our capsule ends);
 * the little finger's metacarpal (LFJ5) hinges 20.7 mm from the wrist, on the little finger's line; its
   knuckle is 65.8 mm further (86.5 mm from the wrist); the LFJ5 axis lies in the palm plane, inclined 35 deg
   from the hand's long axis toward the thumb side, so a positive LFJ5 cups the palm (the little finger's
@@ -23,9 +25,10 @@ anyone's is copied:
   all-zero the thumb lies in the palm plane pointing 45 deg between the fingers' direction and the thumb
   side; proximal 38 mm (THJ4 to THJ3), THJ3 and THJ2 at one point (the hub), middle 32 mm (THJ2 to THJ1),
   distal 27.5 mm (THJ1 to the tip);
-* palm about 87 mm wide and 22 mm thick (our estimate from the finger spacing); mass of the hand from the
-  wrist on 0.8 kg (our estimate: the spec's 4.3 kg is the whole hand with its forearm, where the 20 motors
-  sit; palm and wrist housing 0.4 kg, 70 g per finger, 90 g the thumb, 30 g the little finger's metacarpal).
+* palm 84 mm wide and 22 mm thick (the spec's), 99 mm from the middle knuckle to the wrist axis; mass of the
+  hand from the wrist on 0.8 kg (our estimate: the spec's 4.3 kg is the whole hand with its forearm, where the
+  20 motors sit; palm and wrist housing 0.4 kg, 70 g per finger, 90 g the thumb, 30 g the little finger's
+  metacarpal).
 
 Joint axes and signs (the vendor's conventions, as ``hw/shadow_right.toml`` and its joint-space map use them):
 
@@ -76,7 +79,7 @@ _LF_J5 = np.array([-0.0207, 0.0, -0.033])
 _LF_META = 0.0658  # LFJ5 to the little finger's knuckle, along -X
 _LF_J5_AXIS = np.array([-np.cos(np.radians(35.0)), 0.0, np.sin(np.radians(35.0))])
 _PALM_HALF_Y = 0.011
-_PALM_Z = (-0.0435, 0.0435)
+_PALM_Z = (-0.042, 0.042)  # the spec's 84 mm palm width
 _TH_BASE = np.array([-0.029, -0.0085, 0.034])
 _TH_U = np.array([-1.0, 0.0, 1.0]) / np.sqrt(2.0)  # the thumb's direction at all-zero (in the palm plane)
 _TH_B = np.array([1.0, 0.0, 1.0]) / np.sqrt(2.0)  # THJ4/THJ3 axis: b x u = -Y, positive lifts to the palm side
@@ -134,7 +137,7 @@ def _finger(name: str, prefix: str, base: np.ndarray, rng: dict, ind: str) -> li
 
 def _little_finger(rng: dict) -> list[str]:
     lo, hi = rng["rh_LFJ5"]
-    half = 0.0105  # metacarpal half width: the palm's strip on the little finger's line, z = -0.0435 .. -0.0225
+    half = 0.0095  # metacarpal half width: the palm's strip on the little finger's line, z = -0.0425 .. -0.0235
     box_c = np.array([-0.5 * _LF_META, 0.0, 0.0])
     ind = "      "
     return [
@@ -192,7 +195,7 @@ def _thumb(rng: dict) -> list[str]:
 def shadow_xml() -> str:
     rng = _ranges("shadow_right")
     hy = _PALM_HALF_Y
-    z_lf = -0.0225  # the little finger's metacarpal takes the palm's ulnar strip beyond LFJ5
+    z_lf = -0.0235  # the little finger's metacarpal takes the palm's ulnar strip beyond LFJ5
     main_x, main_z = (-0.088, 0.0), (z_lf, _PALM_Z[1])
     heel_x, heel_z = (_LF_J5[0], 0.0), (_PALM_Z[0], z_lf)
 
