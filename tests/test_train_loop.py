@@ -157,6 +157,17 @@ def test_teacher_window_distils_the_teacher_on_short_windows_as_well(tmp_path):
         tiny_cfg(teacher=ck, teacher_window=30)
     with pytest.raises(ValueError, match="teacher_window=64.*shorter than the training window"):
         tiny_cfg(teacher=ck, teacher_window=64)
+    # teacher_tail: the short windows' L1 counts only their last frames (what the streaming node reads)
+    student.cfg = tiny_cfg(teacher=ck, teacher_window=32, teacher_tail=6, generator=small)
+    student.gen.train()
+    with torch.no_grad():
+        want_tail = torch.nn.functional.l1_loss(student.gen(short[0])[..., -6:], short[1][..., -6:]).item()
+        whole = torch.nn.functional.l1_loss(student.gen(short[0]), short[1]).item()
+    assert abs(want_tail - whole) > 1e-4  # the tail is a different number from the whole window's
+    got = student.generator_step(x, y, adversarial=False, short=short)["l1_short"]
+    assert got == pytest.approx(want_tail, rel=1e-5)
+    with pytest.raises(ValueError, match="teacher_tail=40.*1 to teacher_window"):
+        tiny_cfg(teacher=ck, teacher_window=32, teacher_tail=40)
 
 
 def test_split_keeps_clips_whole_and_holds_out_speakers():

@@ -46,6 +46,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--teacher-window", type=int, default=0, metavar="FRAMES",
                    help="with --teacher: also distil on windows of FRAMES frames (the teacher's outputs on them), so "
                         "the student copies the teacher as the streaming node runs it (e.g. 32; default 0 = off)")
+    p.add_argument("--teacher-tail", type=int, default=0, metavar="FRAMES",
+                   help="with --teacher-window: the short windows' loss counts only their last FRAMES frames, the ones "
+                        "the streaming node reads (lookahead + 2, e.g. 6; default 0 = the whole window)")
     p.add_argument("--val-fraction", type=float, default=0.3,
                    help="share of the remaining frames for validation (a dataset root without an official split: "
                         "share of its speakers held out for validation)")
@@ -111,6 +114,7 @@ def config_from_args(args: argparse.Namespace):
         mirror=bool(getattr(args, "mirror", False)),
         teacher=None if getattr(args, "teacher", None) is None else str(args.teacher),
         teacher_window=int(getattr(args, "teacher_window", 0) or 0),
+        teacher_tail=int(getattr(args, "teacher_tail", 0) or 0),
         epochs=args.epochs,
         batch_size=args.batch_size,
         lr=args.lr,

@@ -72,6 +72,9 @@ class TrainConfig:
     # short windows as the targets, so that the student copies the teacher in the regime the streaming node runs
     # it (32-frame windows, the last frames read); every step then adds an L1 term on a batch of short windows
     teacher_window: int = 0
+    # with teacher_window: the short windows' L1 counts only their last this many frames (0 = all), the frames the
+    # streaming node reads (its lookahead + 2)
+    teacher_tail: int = 0
     # generator.in_dim is derived: it is set to the channel count of arm_input
     generator: GeneratorConfig = field(default_factory=GeneratorConfig)
 
@@ -84,6 +87,11 @@ class TrainConfig:
                     f"teacher_window={self.teacher_window}: expected a multiple of 4 from 8 to {self.window - 4} "
                     f"(shorter than the training window of {self.window} frames)"
                 )
+        if self.teacher_tail and not (0 < self.teacher_tail <= self.teacher_window):
+            raise ValueError(
+                f"teacher_tail={self.teacher_tail}: expected 1 to teacher_window ({self.teacher_window}) frames "
+                "(it weights the last frames of the short distillation windows)"
+            )
         want = arm_input_mod.input_dim(self.arm_input)
         if self.generator.in_dim != want:
             self.generator = replace(self.generator, in_dim=want)
@@ -99,6 +107,7 @@ class TrainConfig:
         d = dict(d)
         d.setdefault("arm_input", arm_input_mod.LEGACY)
         d.setdefault("teacher_window", 0)
+        d.setdefault("teacher_tail", 0)
         d["generator"] = GeneratorConfig.from_dict(d["generator"])
         return cls(**d)
 
@@ -230,7 +239,8 @@ class Trainer:
         loss = l1
         logs = {"l1": l1.item()}
         if short is not None:
-            l1_short = nn.functional.l1_loss(self.gen(short[0]), short[1])
+            tail = self.cfg.teacher_tail or short[1].shape[-1]
+            l1_short = nn.functional.l1_loss(self.gen(short[0])[..., -tail:], short[1][..., -tail:])
             loss = loss + l1_short
             logs["l1_short"] = l1_short.item()
         if self.cfg.vel_weight > 0:
