@@ -117,6 +117,25 @@ def test_gripper_opening_separates_the_jaws():
 
 
 # ------------------------------------------------------------------ Allegro Hand (sim/allegro_right.xml)
+def _retargeted_tip_distances(hand: str, fingers: tuple[str, ...]) -> dict[str, dict[str, float]]:
+    """Flat, relaxed and fist human hands through the real pipeline (joint-space map, safety stage) into the
+    simulated servos, 1.5 s each: every ``fingers`` tip's distance to the palm site (m), per shape."""
+    from b2h_robot.retarget import HandPipeline
+    from b2h_robot.skeleton.anatomy import named_shape
+
+    sc = MujocoScene.for_hand(hand)
+    pipe = HandPipeline(hand)
+    palm = sc.site_in_hand_frame(hand, "palm")
+    dist, t = {}, 0.0
+    for shape in ("flat", "relaxed", "fist"):
+        hands = np.stack([named_shape(shape, 0), named_shape(shape, 1)])
+        for _ in range(90):
+            t += sc.dt_s
+            sc.step({hand: pipe.step(hands, t).q_rad}, t_s=t)
+        dist[shape] = {f: float(np.linalg.norm(sc.site_in_hand_frame(hand, f"{f}_tip") - palm)) for f in fingers}
+    return dist
+
+
 AL = "allegro_right"
 AL_FINGERS = {"ff": "index", "mf": "middle", "rf": "ring"}
 
@@ -193,20 +212,7 @@ def test_allegro_thumb_joints():
 
 def test_allegro_retargeted_flat_relaxed_fist_are_ordered():
     """The real pipeline (joint-space map, safety stage) and servos: a fist curls nearer the palm than flat."""
-    from b2h_robot.retarget import HandPipeline
-    from b2h_robot.skeleton.anatomy import named_shape
-
-    sc = MujocoScene.for_hand(AL)
-    pipe = HandPipeline(AL)
-    palm = sc.site_in_hand_frame(AL, "palm")
-    dist, t = {}, 0.0
-    for shape in ("flat", "relaxed", "fist"):
-        hands = np.stack([named_shape(shape, 0), named_shape(shape, 1)])
-        for _ in range(90):
-            t += sc.dt_s
-            sc.step({AL: pipe.step(hands, t).q_rad}, t_s=t)
-        dist[shape] = {f: float(np.linalg.norm(sc.site_in_hand_frame(AL, f"{f}_tip") - palm))
-                       for f in ("index", "middle", "ring", "thumb")}  # fmt: skip
+    dist = _retargeted_tip_distances(AL, ("index", "middle", "ring", "thumb"))
     for f in ("index", "middle", "ring"):
         d = [dist[s][f] for s in ("flat", "relaxed", "fist")]
         assert d[0] > d[1] + 0.01 > d[2] + 0.05, (f, d)
@@ -332,20 +338,7 @@ def test_shadow_thumb_opposes_every_finger(finger, pose):
 
 def test_shadow_retargeted_flat_relaxed_fist_are_ordered():
     """The real pipeline (joint-space map, safety stage) and servos: a fist curls nearer the palm than flat."""
-    from b2h_robot.retarget import HandPipeline
-    from b2h_robot.skeleton.anatomy import named_shape
-
-    sc = MujocoScene.for_hand(SH)
-    pipe = HandPipeline(SH)
-    palm = sc.site_in_hand_frame(SH, "palm")
-    dist, t = {}, 0.0
-    for shape in ("flat", "relaxed", "fist"):
-        hands = np.stack([named_shape(shape, 0), named_shape(shape, 1)])
-        for _ in range(90):
-            t += sc.dt_s
-            sc.step({SH: pipe.step(hands, t).q_rad}, t_s=t)
-        dist[shape] = {f: float(np.linalg.norm(sc.site_in_hand_frame(SH, f"{f}_tip") - palm))
-                       for f in ("index", "middle", "ring", "pinky", "thumb")}  # fmt: skip
+    dist = _retargeted_tip_distances(SH, ("index", "middle", "ring", "pinky", "thumb"))
     for f in ("index", "middle", "ring", "pinky"):
         d = [dist[s][f] for s in ("flat", "relaxed", "fist")]
         assert d[0] > d[1] + 0.005 > d[2] + 0.05, (f, d)

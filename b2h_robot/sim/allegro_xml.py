@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from b2h_robot.sim.build import _actuators, _f, _header, _ranges, _sensors, _v
+from b2h_robot.sim.build import _chain, _f, _finish, _header, _ranges, _v
 
 ALLEGRO_JOINTS = (
     "ffj0", "ffj1", "ffj2", "ffj3",
@@ -91,38 +91,32 @@ def _finger(name: str, prefix: str, sgn: float, rng: dict) -> list[str]:
     hn, ha = _LINK_HALF
     g = _SEG
     tip_c = g["j3_tip"] - _TIP_R
-    ind = "      "
 
-    def jn(k: int, axis: np.ndarray, i: str) -> str:
-        return f'{i}<joint name="{prefix}j{k}" axis="{_v(axis)}" range="{_f(j[k][0])} {_f(j[k][1])}"/>'
+    def jn(k: int, axis: np.ndarray) -> str:
+        return f'<joint name="{prefix}j{k}" axis="{_v(axis)}" range="{_f(j[k][0])} {_f(j[k][1])}"/>'
 
     def box(length: float, mat: str, m: float) -> str:
         return f'<geom {_box_along(d, length, hn, ha)} material="{mat}" mass="{_f(m)}"/>'
 
-    i0, i1, i2, i3, i4 = (ind + "  " * k for k in range(5))
+    ind = "      "
     return [
-        f"{i0}<!-- {name} ({prefix}) -->",
-        f'{i0}<site name="{name}_base" pos="{_v(base + g["j0_j1"] * d)}"/>',
-        f'{i0}<body name="{prefix}_base" pos="{_v(base)}">',
-        jn(0, d, i1),
-        f"{i1}{box(g['j0_j1'], 'servo', _MASS['base'])}",
-        f'{i1}<body name="{prefix}_proximal" pos="{_v(g["j0_j1"] * d)}">',
-        jn(1, flex, i2),
-        f"{i2}{box(g['j1_j2'], 'link', _MASS['proximal'])}",
-        f'{i2}<body name="{prefix}_medial" pos="{_v(g["j1_j2"] * d)}">',
-        jn(2, flex, i3),
-        f"{i3}{box(g['j2_j3'], 'servo', _MASS['medial'])}",
-        f'{i3}<body name="{prefix}_distal" pos="{_v(g["j2_j3"] * d)}">',
-        jn(3, flex, i4),
-        f"{i4}{box(tip_c, 'link', _MASS['distal'] * 0.6)}",
-        f'{i4}<geom type="sphere" pos="{_v(tip_c * d)}" size="{_f(_TIP_R)}" material="tip" '
-        f'mass="{_f(_MASS["distal"] * 0.4)}"/>',
-        f'{i4}<site name="{name}_tip" pos="{_v(g["j3_tip"] * d)}"/>',
-        f"{i3}</body>",
-        f"{i2}</body>",
-        f"{i1}</body>",
-        f"{i0}</body>",
-    ]
+        f"{ind}<!-- {name} ({prefix}) -->",
+        f'{ind}<site name="{name}_base" pos="{_v(base + g["j0_j1"] * d)}"/>',
+        *_chain(ind, [
+            (f'<body name="{prefix}_base" pos="{_v(base)}">', [jn(0, d), box(g["j0_j1"], "servo", _MASS["base"])]),
+            (f'<body name="{prefix}_proximal" pos="{_v(g["j0_j1"] * d)}">',
+             [jn(1, flex), box(g["j1_j2"], "link", _MASS["proximal"])]),
+            (f'<body name="{prefix}_medial" pos="{_v(g["j1_j2"] * d)}">',
+             [jn(2, flex), box(g["j2_j3"], "servo", _MASS["medial"])]),
+            (f'<body name="{prefix}_distal" pos="{_v(g["j2_j3"] * d)}">', [
+                jn(3, flex),
+                box(tip_c, "link", _MASS["distal"] * 0.6),
+                f'<geom type="sphere" pos="{_v(tip_c * d)}" size="{_f(_TIP_R)}" material="tip" '
+                f'mass="{_f(_MASS["distal"] * 0.4)}"/>',
+                f'<site name="{name}_tip" pos="{_v(g["j3_tip"] * d)}"/>',
+            ]),
+        ]),
+    ]  # fmt: skip
 
 
 def _thumb(rng: dict) -> list[str]:
@@ -133,39 +127,35 @@ def _thumb(rng: dict) -> list[str]:
     tip_c = s["j3_tip"] - _TIP_R
     j = {k: rng[f"thj{k}"] for k in range(4)}
 
-    def jn(k: int, axis: np.ndarray, i: str) -> str:
-        return f'{i}<joint name="thj{k}" axis="{_v(axis)}" range="{_f(j[k][0])} {_f(j[k][1])}"/>'
+    def jn(k: int, axis: np.ndarray) -> str:
+        return f'<joint name="thj{k}" axis="{_v(axis)}" range="{_f(j[k][0])} {_f(j[k][1])}"/>'
 
     def box(length: float, mat: str, m: float) -> str:
         return f'<geom {_box_along(u, length, hn, ha)} material="{mat}" mass="{_f(m)}"/>'
 
-    i0, i1, i2, i3, i4 = ("      " + "  " * k for k in range(5))
+    ind = "      "
     # the thumb's base block: from the thj0 axis out to thj1 (the motor housing on the back of the palm)
     hub_len = float(np.linalg.norm(_TH_J1))
     hub = f'type="box" pos="{_v(0.5 * _TH_J1)}" size="0.015 0.015 {_f(hub_len / 2)}" zaxis="{_v(_TH_J1 / hub_len)}"'
     return [
-        f"{i0}<!-- thumb (th) -->",
-        f'{i0}<site name="thumb_base" pos="{_v(_TH_BASE)}"/>',
-        f'{i0}<body name="th_base" pos="{_v(_TH_BASE)}">',
-        jn(0, a0, i1),
-        f'{i1}<geom {hub} material="servo" mass="{_f(_MASS["base"])}"/>',
-        f'{i1}<body name="th_proximal" pos="{_v(_TH_J1)}">',
-        jn(1, u, i2),
-        f"{i2}{box(s['j1_j2'], 'servo', _MASS['proximal'] * 0.4)}",
-        f'{i2}<body name="th_medial" pos="{_v(s["j1_j2"] * u)}">',
-        jn(2, flex, i3),
-        f"{i3}{box(s['j2_j3'], 'link', _MASS['proximal'] * 0.6 + _MASS['medial'] * 0.5)}",
-        f'{i3}<body name="th_distal" pos="{_v(s["j2_j3"] * u)}">',
-        jn(3, flex, i4),
-        f"{i4}{box(tip_c, 'servo', _MASS['medial'] * 0.5 + _MASS['distal'] * 0.6)}",
-        f'{i4}<geom type="sphere" pos="{_v(tip_c * u)}" size="{_f(_TIP_R)}" material="tip" '
-        f'mass="{_f(_MASS["distal"] * 0.4)}"/>',
-        f'{i4}<site name="thumb_tip" pos="{_v(s["j3_tip"] * u)}"/>',
-        f"{i3}</body>",
-        f"{i2}</body>",
-        f"{i1}</body>",
-        f"{i0}</body>",
-    ]
+        f"{ind}<!-- thumb (th) -->",
+        f'{ind}<site name="thumb_base" pos="{_v(_TH_BASE)}"/>',
+        *_chain(ind, [
+            (f'<body name="th_base" pos="{_v(_TH_BASE)}">',
+             [jn(0, a0), f'<geom {hub} material="servo" mass="{_f(_MASS["base"])}"/>']),
+            (f'<body name="th_proximal" pos="{_v(_TH_J1)}">',
+             [jn(1, u), box(s["j1_j2"], "servo", _MASS["proximal"] * 0.4)]),
+            (f'<body name="th_medial" pos="{_v(s["j1_j2"] * u)}">',
+             [jn(2, flex), box(s["j2_j3"], "link", _MASS["proximal"] * 0.6 + _MASS["medial"] * 0.5)]),
+            (f'<body name="th_distal" pos="{_v(s["j2_j3"] * u)}">', [
+                jn(3, flex),
+                box(tip_c, "servo", _MASS["medial"] * 0.5 + _MASS["distal"] * 0.6),
+                f'<geom type="sphere" pos="{_v(tip_c * u)}" size="{_f(_TIP_R)}" material="tip" '
+                f'mass="{_f(_MASS["distal"] * 0.4)}"/>',
+                f'<site name="thumb_tip" pos="{_v(s["j3_tip"] * u)}"/>',
+            ]),
+        ]),
+    ]  # fmt: skip
 
 
 def allegro_xml() -> str:
@@ -186,10 +176,7 @@ def allegro_xml() -> str:
         L += _finger(name, prefix, sgn, rng)
     L += _thumb(rng)
     L += ["    </body>", "  </worldbody>"]
-    L += _actuators([(j, rng[j]) for j in ALLEGRO_JOINTS])
-    L += _sensors(list(ALLEGRO_JOINTS))
-    L.append("</mujoco>")
-    return "\n".join(L) + "\n"
+    return _finish(L, [(j, rng[j]) for j in ALLEGRO_JOINTS])
 
 
 ALLEGRO_MODELS = {"allegro_right.xml": allegro_xml}

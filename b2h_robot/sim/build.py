@@ -129,11 +129,30 @@ def _actuators(joints: list[tuple[str, tuple[float, float]]]) -> list[str]:
     return out
 
 
+def _chain(ind: str, links: list[tuple[str, list[str]]]) -> list[str]:
+    """A serial chain of nested bodies: each link is ``(its <body ...> open tag, the lines inside it before the
+    next link)``, indented one level per link from ``ind``; every body is closed at the end."""
+    out: list[str] = []
+    for k, (open_tag, inner) in enumerate(links):
+        i = ind + "  " * k
+        out.append(i + open_tag)
+        out += [f"{i}  {line}" for line in inner]
+    out += [ind + "  " * k + "</body>" for k in reversed(range(len(links)))]
+    return out
+
+
 def _sensors(joints: list[str]) -> list[str]:
     out = ["  <sensor>"]
     out += [f'    <jointpos name="{j}_pos" joint="{j}"/>' for j in joints]
     out.append("  </sensor>")
     return out
+
+
+def _finish(lines: list[str], joints: list[tuple[str, tuple[float, float]]]) -> str:
+    """The model's text: ``lines`` (through ``</worldbody>`` and any equality), then a position actuator and a
+    joint-position sensor per joint, in the order given."""
+    out = lines + _actuators(joints) + _sensors([name for name, _ in joints]) + ["</mujoco>"]
+    return "\n".join(out) + "\n"
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -226,10 +245,7 @@ def leap_xml(side: str) -> str:
         "    </body>",
         "  </worldbody>",
     ]
-    L += _actuators([(j, rng[j]) for j in LEAP_JOINTS])
-    L += _sensors(list(LEAP_JOINTS))
-    L.append("</mujoco>")
-    return "\n".join(L) + "\n"
+    return _finish(L, [(j, rng[j]) for j in LEAP_JOINTS])
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -308,10 +324,7 @@ def amazinghand_xml(side: str) -> str:
             f'polycoef="0 {_f(DISTAL_COUPLING)} 0 0 0" solref="0.005 1"/>'
         )
     L.append("  </equality>")
-    L += _actuators([(j, rng[j]) for j in AMAZING_JOINTS])
-    L += _sensors(list(AMAZING_JOINTS))
-    L.append("</mujoco>")
-    return "\n".join(L) + "\n"
+    return _finish(L, [(j, rng[j]) for j in AMAZING_JOINTS])
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -344,10 +357,7 @@ def gripper_xml() -> str:
         "    </body>",
         "  </worldbody>",
     ]
-    L += _actuators([("grip", (lo, hi))])
-    L += _sensors(["grip"])
-    L.append("</mujoco>")
-    return "\n".join(L) + "\n"
+    return _finish(L, [("grip", (lo, hi))])
 
 
 # ---------------------------------------------------------------------------------------------------

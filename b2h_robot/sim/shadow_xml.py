@@ -52,7 +52,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from b2h_robot.sim.build import _actuators, _f, _fr, _header, _ranges, _sensors, _v
+from b2h_robot.sim.build import _chain, _f, _finish, _fr, _header, _ranges, _v
 
 SHADOW_JOINTS = (
     "rh_FFJ4", "rh_FFJ3", "rh_FFJ2", "rh_FFJ1",
@@ -105,34 +105,28 @@ def _knuckle_geom(r: float = 0.0095, half: float = 0.0095) -> str:
 def _finger(name: str, prefix: str, base: np.ndarray, rng: dict, ind: str) -> list[str]:
     P = prefix.upper()
 
-    def jn(k: int, axis, i: str) -> str:
+    def jn(k: int, axis) -> str:
         n = f"rh_{P}J{k}"
         lo, hi = rng[n]
-        return f'{i}<joint name="{n}" axis="{_v(axis)}" range="{_fr(lo)} {_fr(hi)}"/>'
+        return f'<joint name="{n}" axis="{_v(axis)}" range="{_fr(lo)} {_fr(hi)}"/>'
 
-    i0, i1, i2, i3, i4 = (ind + "  " * k for k in range(5))
     s, r = _SEG, _RADIUS
     return [
-        f"{i0}<!-- {name} ({P}) -->",
-        f'{i0}<site name="{name}_base" pos="{_v(base)}"/>',
-        f'{i0}<body name="{prefix}_knuckle" pos="{_v(base)}">',
-        jn(4, _J4_AXIS[prefix], i1),
-        f"{i1}{_knuckle_geom()}",
-        f'{i1}<body name="{prefix}_proximal">',
-        jn(3, _FLEX, i2),
-        f"{i2}{_capsule(_D, s['proximal'], r['proximal'], 'link', _MASS['proximal'])}",
-        f'{i2}<body name="{prefix}_middle" pos="{_v(s["proximal"] * _D)}">',
-        jn(2, _FLEX, i3),
-        f"{i3}{_capsule(_D, s['middle'], r['middle'], 'link', _MASS['middle'])}",
-        f'{i3}<body name="{prefix}_distal" pos="{_v(s["middle"] * _D)}">',
-        jn(1, _FLEX, i4),
-        f"{i4}{_capsule(_D, s['distal'], r['distal'], 'tip', _MASS['distal'])}",
-        f'{i4}<site name="{name}_tip" pos="{_v(s["distal"] * _D)}"/>',
-        f"{i3}</body>",
-        f"{i2}</body>",
-        f"{i1}</body>",
-        f"{i0}</body>",
-    ]
+        f"{ind}<!-- {name} ({P}) -->",
+        f'{ind}<site name="{name}_base" pos="{_v(base)}"/>',
+        *_chain(ind, [
+            (f'<body name="{prefix}_knuckle" pos="{_v(base)}">', [jn(4, _J4_AXIS[prefix]), _knuckle_geom()]),
+            (f'<body name="{prefix}_proximal">',
+             [jn(3, _FLEX), _capsule(_D, s["proximal"], r["proximal"], "link", _MASS["proximal"])]),
+            (f'<body name="{prefix}_middle" pos="{_v(s["proximal"] * _D)}">',
+             [jn(2, _FLEX), _capsule(_D, s["middle"], r["middle"], "link", _MASS["middle"])]),
+            (f'<body name="{prefix}_distal" pos="{_v(s["middle"] * _D)}">', [
+                jn(1, _FLEX),
+                _capsule(_D, s["distal"], r["distal"], "tip", _MASS["distal"]),
+                f'<site name="{name}_tip" pos="{_v(s["distal"] * _D)}"/>',
+            ]),
+        ]),
+    ]  # fmt: skip
 
 
 def _little_finger(rng: dict) -> list[str]:
@@ -156,40 +150,32 @@ def _thumb(rng: dict) -> list[str]:
     flex = np.array([0.0, -1.0, 0.0])  # THJ2, THJ1 at all-zero: positive turns u toward -b (the fingers)
     s = _TH_SEG
 
-    def jn(n: str, axis, i: str) -> str:
+    def jn(n: str, axis) -> str:
         lo, hi = rng[f"rh_{n}"]
-        return f'{i}<joint name="rh_{n}" axis="{_v(axis)}" range="{_fr(lo)} {_fr(hi)}"/>'
+        return f'<joint name="rh_{n}" axis="{_v(axis)}" range="{_fr(lo)} {_fr(hi)}"/>'
 
-    i0, i1, i2, i3, i4, i5 = ("      " + "  " * k for k in range(6))
+    ind = "      "
     hub = (f'<geom type="cylinder" size="0.0095 0.009" zaxis="{_v(b)}" material="servo" '
            f'mass="{_f(_MASS["th_hub"])}"/>')  # fmt: skip
     base = (f'<geom type="cylinder" size="0.011 0.01" zaxis="{_v(u)}" pos="{_v(-0.004 * u)}" material="servo" '
             f'mass="{_f(_MASS["th_base"])}"/>')  # fmt: skip
     return [
-        f"{i0}<!-- thumb (TH) -->",
-        f'{i0}<site name="thumb_base" pos="{_v(_TH_BASE)}"/>',
-        f'{i0}<body name="th_base" pos="{_v(_TH_BASE)}">',
-        jn("THJ5", -u, i1),
-        f"{i1}{base}",
-        f'{i1}<body name="th_proximal">',
-        jn("THJ4", b, i2),
-        f"{i2}{_capsule(u, s['proximal'], 0.0105, 'link', _MASS['th_proximal'], start=0.004)}",
-        f'{i2}<body name="th_hub" pos="{_v(s["proximal"] * u)}">',
-        jn("THJ3", b, i3),
-        f"{i3}{hub}",
-        f'{i3}<body name="th_middle">',
-        jn("THJ2", flex, i4),
-        f"{i4}{_capsule(u, s['middle'], 0.0095, 'link', _MASS['th_middle'])}",
-        f'{i4}<body name="th_distal" pos="{_v(s["middle"] * u)}">',
-        jn("THJ1", flex, i5),
-        f"{i5}{_capsule(u, s['distal'], 0.0088, 'tip', _MASS['th_distal'])}",
-        f'{i5}<site name="thumb_tip" pos="{_v(s["distal"] * u)}"/>',
-        f"{i4}</body>",
-        f"{i3}</body>",
-        f"{i2}</body>",
-        f"{i1}</body>",
-        f"{i0}</body>",
-    ]
+        f"{ind}<!-- thumb (TH) -->",
+        f'{ind}<site name="thumb_base" pos="{_v(_TH_BASE)}"/>',
+        *_chain(ind, [
+            (f'<body name="th_base" pos="{_v(_TH_BASE)}">', [jn("THJ5", -u), base]),
+            ('<body name="th_proximal">',
+             [jn("THJ4", b), _capsule(u, s["proximal"], 0.0105, "link", _MASS["th_proximal"], start=0.004)]),
+            (f'<body name="th_hub" pos="{_v(s["proximal"] * u)}">', [jn("THJ3", b), hub]),
+            ('<body name="th_middle">',
+             [jn("THJ2", flex), _capsule(u, s["middle"], 0.0095, "link", _MASS["th_middle"])]),
+            (f'<body name="th_distal" pos="{_v(s["middle"] * u)}">', [
+                jn("THJ1", flex),
+                _capsule(u, s["distal"], 0.0088, "tip", _MASS["th_distal"]),
+                f'<site name="thumb_tip" pos="{_v(s["distal"] * u)}"/>',
+            ]),
+        ]),
+    ]  # fmt: skip
 
 
 def shadow_xml() -> str:
@@ -229,10 +215,7 @@ def shadow_xml() -> str:
     L += _little_finger(rng)
     L += _thumb(rng)
     L += ["    </body>", "  </worldbody>"]
-    L += _actuators([(j, rng[j]) for j in SHADOW_JOINTS])
-    L += _sensors(list(SHADOW_JOINTS))
-    L.append("</mujoco>")
-    return "\n".join(L) + "\n"
+    return _finish(L, [(j, rng[j]) for j in SHADOW_JOINTS])
 
 
 SHADOW_MODELS = {"shadow_right.xml": shadow_xml}
