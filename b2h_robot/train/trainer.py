@@ -131,6 +131,7 @@ class Trainer:
         torch.manual_seed(cfg.seed)
         self.split = split
         self.device = torch.device("cpu")  # batches go here (a subclass may train on a GPU)
+        self.short_x = self.short_y = None  # short windows with the teacher's outputs on them (teacher_window)
         self._prepare_data(split)
         g = cfg.generator
         if self.train_x.shape[1] != g.in_dim or self.train_y.shape[1] != g.out_dim:
@@ -168,7 +169,6 @@ class Trainer:
         if cfg.teacher is not None:
             y = teacher_outputs(cfg.teacher, x, cfg.arm_input)
         self.train_x, self.train_y = self._standardise(x, y)
-        self.short_x = self.short_y = None  # short windows with the teacher's outputs on them (teacher_window)
         if cfg.teacher_window:
             sx, _, _ = make_windows(train, cfg.teacher_window, cfg.teacher_window // 2, cfg.arm_input)
             self.short_x, self.short_y = self._standardise(sx, teacher_outputs(cfg.teacher, sx, cfg.arm_input))
