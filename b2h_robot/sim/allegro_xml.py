@@ -40,12 +40,6 @@ import numpy as np
 
 from b2h_robot.sim.build import _chain, _f, _finish, _header, _ranges, _v
 
-ALLEGRO_JOINTS = (
-    "ffj0", "ffj1", "ffj2", "ffj3",
-    "mfj0", "mfj1", "mfj2", "mfj3",
-    "rfj0", "rfj1", "rfj2", "rfj3",
-    "thj0", "thj1", "thj2", "thj3",
-)  # fmt: skip
 #: joint torque capped at ~0.7 N m (the manual's maximum joint torque); the real hand runs a torque-level PD of
 #: its own, these gains are ours: a 60 Hz command stream is tracked within ~1.5 deg against gravity
 #: (tests/test_sim_tracking.py: 0.7 deg RMS); a larger kv only adds lag
@@ -176,7 +170,7 @@ def allegro_xml() -> str:
         L += _finger(name, prefix, sgn, rng)
     L += _thumb(rng)
     L += ["    </body>", "  </worldbody>"]
-    return _finish(L, [(j, rng[j]) for j in ALLEGRO_JOINTS])
+    return _finish(L, list(rng.items()))
 
 
 ALLEGRO_MODELS = {"allegro_right.xml": allegro_xml}

@@ -164,12 +164,6 @@ _LEAP_MCP_X = -0.091
 _LEAP_SEG = {"mcp_abd": 0.0381, "abd_pip": 0.015, "pip_dip": 0.0361, "dip_tip": 0.048}
 _LEAP_THUMB = {"x": -0.0157, "y": -0.0216, "cmc_z": 0.0368, "cmc_abd": 0.0143, "abd_mcp": 0.017,
                "mcp_ip": 0.0466, "ip_tip": 0.060}
-LEAP_JOINTS = (
-    "index_abd", "index_mcp", "index_pip", "index_dip",
-    "middle_abd", "middle_mcp", "middle_pip", "middle_dip",
-    "ring_abd", "ring_mcp", "ring_pip", "ring_dip",
-    "thumb_cmc", "thumb_abd", "thumb_mcp", "thumb_ip",
-)  # fmt: skip
 
 
 def leap_xml(side: str) -> str:
@@ -245,16 +239,12 @@ def leap_xml(side: str) -> str:
         "    </body>",
         "  </worldbody>",
     ]
-    return _finish(L, [(j, rng[j]) for j in LEAP_JOINTS])
+    return _finish(L, list(rng.items()))
 
 
 # ---------------------------------------------------------------------------------------------------
 # Pollen AmazingHand
 # ---------------------------------------------------------------------------------------------------
-AMAZING_JOINTS = (
-    "index_flex", "index_abd", "middle_flex", "middle_abd",
-    "ring_flex", "ring_abd", "thumb_flex", "thumb_abd",
-)  # fmt: skip
 _AMZ_FINGER_Z = {"index": 0.026, "middle": 0.0, "ring": -0.026}
 _AMZ_MCP_X = -0.088
 _AMZ_PROX, _AMZ_DIST = 0.046, 0.040  # phalanx lengths (m)
@@ -324,7 +314,7 @@ def amazinghand_xml(side: str) -> str:
             f'polycoef="0 {_f(DISTAL_COUPLING)} 0 0 0" solref="0.005 1"/>'
         )
     L.append("  </equality>")
-    return _finish(L, [(j, rng[j]) for j in AMAZING_JOINTS])
+    return _finish(L, list(rng.items()))
 
 
 # ---------------------------------------------------------------------------------------------------

@@ -54,13 +54,6 @@ import numpy as np
 
 from b2h_robot.sim.build import _chain, _f, _finish, _fr, _header, _ranges, _v
 
-SHADOW_JOINTS = (
-    "rh_FFJ4", "rh_FFJ3", "rh_FFJ2", "rh_FFJ1",
-    "rh_MFJ4", "rh_MFJ3", "rh_MFJ2", "rh_MFJ1",
-    "rh_RFJ4", "rh_RFJ3", "rh_RFJ2", "rh_RFJ1",
-    "rh_LFJ5", "rh_LFJ4", "rh_LFJ3", "rh_LFJ2", "rh_LFJ1",
-    "rh_THJ5", "rh_THJ4", "rh_THJ3", "rh_THJ2", "rh_THJ1",
-)  # fmt: skip
 #: the real hand's joints are tendon-driven from motors in the forearm under the vendor's own position control;
 #: these gains are ours: a 60 Hz command stream is tracked within ~1.5 deg against gravity
 #: (tests/test_sim_tracking.py); the effort cap of 1 N m is our choice too (~10 N at the first finger's tip)
@@ -215,7 +208,7 @@ def shadow_xml() -> str:
     L += _little_finger(rng)
     L += _thumb(rng)
     L += ["    </body>", "  </worldbody>"]
-    return _finish(L, [(j, rng[j]) for j in SHADOW_JOINTS])
+    return _finish(L, list(rng.items()))
 
 
 SHADOW_MODELS = {"shadow_right.xml": shadow_xml}
