@@ -166,12 +166,13 @@ class Trainer:
         train = list(split.train) + ([mirrored(c) for c in split.train] if cfg.mirror else [])
         x, y, _ = make_windows(train, cfg.window, cfg.hop, cfg.arm_input)
         self.stats = standardisation(x, y)
-        if cfg.teacher is not None:
-            y = teacher_outputs(cfg.teacher, x, cfg.arm_input)
+        teacher = None if cfg.teacher is None else load_teacher(cfg.teacher, cfg.arm_input, x.shape[-1])
+        if teacher is not None:
+            y = teacher_outputs(teacher, x)
         self.train_x, self.train_y = self._standardise(x, y)
         if cfg.teacher_window:
             sx, _, _ = make_windows(train, cfg.teacher_window, cfg.teacher_window // 2, cfg.arm_input)
-            self.short_x, self.short_y = self._standardise(sx, teacher_outputs(cfg.teacher, sx, cfg.arm_input))
+            self.short_x, self.short_y = self._standardise(sx, teacher_outputs(teacher, sx))
         if split.val:
             vx, vy, _ = make_windows(split.val, cfg.window, cfg.hop, cfg.arm_input)
             self.val_x, self.val_y = self._standardise(vx, vy)
@@ -302,12 +303,12 @@ class Trainer:
         short_batches = self._short_batches(epoch, len(batches))
         kind = "adv" if adversarial else "L1"
         desc = f"epoch {epoch}/{self.cfg.epochs} ({kind})"
-        for k, bi in enumerate(progress(batches, total=len(batches), desc=desc, postfix=postfix)):
+        for step, bi in enumerate(progress(batches, total=len(batches), desc=desc, postfix=postfix)):
             x = torch.from_numpy(self.train_x[bi]).to(self.device)
             y = torch.from_numpy(self.train_y[bi]).to(self.device)
             short = None
             if short_batches is not None:
-                si = short_batches[k]
+                si = short_batches[step]
                 short = (torch.from_numpy(self.short_x[si]).to(self.device),
                          torch.from_numpy(self.short_y[si]).to(self.device))
             logs = {}
@@ -450,19 +451,23 @@ def mirrored(nc: NamedClip) -> NamedClip:
     return NamedClip(name=nc.name + "#mirrored", group=nc.group, clip=clip)
 
 
-def teacher_outputs(path: str | Path, x: np.ndarray, arm_input: str, batch: int = 256) -> np.ndarray:
-    """A teacher checkpoint's raw 6D hands ``(N, T, out_dim)`` on raw network inputs ``x (N, T, in_dim)``.
-
-    The teacher must read the same arm input representation (``arm_input``); it runs in eval mode
-    (no dropout, BatchNorm with its running statistics), ``batch`` windows at a time.
-    """
+def load_teacher(path: str | Path, arm_input: str, in_dim: int) -> StandardisedGenerator:
+    """A teacher checkpoint's network (eval mode: no dropout, BatchNorm with its running statistics), checked
+    to read the same arm input representation (``arm_input``) and ``in_dim`` input channels as this run."""
     teacher, tcfg = model_from_checkpoint(load_checkpoint(path))
     if tcfg.arm_input != arm_input:
         raise ValueError(f"--teacher {path}: it reads arm input {tcfg.arm_input!r}, this run {arm_input!r}")
-    if x.shape[-1] != tcfg.generator.in_dim:
+    if in_dim != tcfg.generator.in_dim:
         n_in = tcfg.generator.in_dim
-        raise ValueError(f"--teacher {path}: it takes {n_in} input channels, the data has {x.shape[-1]}")
-    out = np.empty(x.shape[:2] + (tcfg.generator.out_dim,), dtype=np.float32)
+        raise ValueError(f"--teacher {path}: it takes {n_in} input channels, the data has {in_dim}")
+    return teacher
+
+
+def teacher_outputs(teacher: StandardisedGenerator, x: np.ndarray, batch: int = 256) -> np.ndarray:
+    """The teacher's raw 6D hands ``(N, T, out_dim)`` on raw network inputs ``x (N, T, in_dim)``, ``batch``
+    windows at a time."""
+    out_dim = teacher.generator.config.out_dim
+    out = np.empty(x.shape[:2] + (out_dim,), dtype=np.float32)
     with torch.inference_mode():
         for i in progress(range(0, len(x), batch), desc="teacher targets"):
             out[i : i + batch] = teacher(torch.from_numpy(np.ascontiguousarray(x[i : i + batch], dtype=np.float32)))
