@@ -29,6 +29,7 @@
     <material name="accent" rgba="0.2 0.55 0.85 1"/>
     <material name="visor" rgba="0.08 0.09 0.12 1" specular="0.8" shininess="0.9"/>
     <material name="eye" rgba="0.4 0.85 1 1" emission="0.8"/>
+    <model name="shadow_left" file="shadow_left.xml"/>
     <model name="shadow_right" file="shadow_right.xml"/>
   </asset>
   <worldbody>
@@ -76,7 +77,9 @@
               <joint name="left_wrist_dev" axis="0 1 0" range="-0.7 0.7"/>
               <geom type="sphere" size="0.034" material="joint"/>
               <site name="left_wrist" pos="0 0 0"/>
-              <geom name="left_flange" type="cylinder" size="0.03 0.008" pos="0.028 0 0" zaxis="1 0 0" material="joint"/>
+              <body name="left_hand_mount" pos="0.034 0 0">
+                <attach model="shadow_left" body="palm" prefix="left/"/>
+              </body>
             </body>
           </body>
         </body>

@@ -74,16 +74,16 @@ def test_single_hand_sink_tracks_commands_and_reports_metrics():
 
 
 def test_a_profile_name_resolves_its_own_mjcf_in_sim():
-    """``mujoco:allegro_right`` / ``mujoco:shadow_right`` load sim/<name>.xml (no Menagerie needed), like
-    ``mujoco:leap_right``; a Shadow fist command reaches the simulated joints."""
+    """``mujoco:allegro_right`` / ``mujoco:shadow_right`` and their left hands load sim/<name>.xml (no Menagerie
+    needed), like ``mujoco:leap_right``; a Shadow command reaches the simulated joints on either side."""
     from b2h_robot.resources import resource_path
 
-    for name in ("allegro_right", "shadow_right", "leap_right"):
+    for name in ("allegro_right", "allegro_left", "shadow_right", "shadow_left", "leap_right"):
         s = from_uri(f"mujoco:{name}")
         s.open()
         assert s.hands == (name,)
         assert s.scene.source == str(resource_path("sim", load_hand_profile(name).sim.mjcf))
-        if name == "shadow_right":
+        if name.startswith("shadow_"):
             prof = load_hand_profile(name)
             q = prof.rest_rad.copy()
             q[prof.joint_index("rh_MFJ3")] = 1.0

@@ -95,7 +95,7 @@ def test_amazinghand_differential_pairs():
     assert pl.actuator_angles_rad(q)[0] - pl.actuator_angles_rad(q)[1] == pytest.approx(1.0)
 
 
-@pytest.mark.parametrize("name", [n for n in SHIPPED_PROFILES if n not in ("shadow_right", "allegro_right")])
+@pytest.mark.parametrize("name", [n for n in SHIPPED_PROFILES if not load_hand_profile(n).sim_only])
 def test_ticks_round_trip_and_stay_in_range(name):
     p = load_hand_profile(name)
     rng = np.random.default_rng(0)
@@ -112,7 +112,9 @@ def test_gripper_and_sim_only_profiles():
     g = load_hand_profile("gripper_sts3215")
     assert g.joint_names == ("grip",) and g.lower_rad[0] == 0.0
     assert g.bus.protocol == "feetech-sts" and g.actuators[0].ticks_per_turn == 4096
-    for name, first in (("shadow_right", "rh_FFJ4"), ("allegro_right", "ffj0")):
+    sim_only = [(f"{hand}_{side}", first) for hand, first in (("shadow", "rh_FFJ4"), ("allegro", "ffj0"))
+                for side in ("right", "left")]  # fmt: skip
+    for name, first in sim_only:
         p = load_hand_profile(name)
         assert p.sim_only and p.bus.protocol == "none" and not p.actuators
         # our sim/<name>.xml by default, the Menagerie model still named for menagerie=1
@@ -121,14 +123,21 @@ def test_gripper_and_sim_only_profiles():
             p.actuator_ticks(p.rest_rad)
 
 
-def test_left_and_right_profiles_mirror():
-    for base in ("leap", "amazinghand"):
-        r, left = load_hand_profile(f"{base}_right"), load_hand_profile(f"{base}_left")
-        assert (r.side, left.side) == ("right", "left")
-        assert r.joint_names == left.joint_names
-        np.testing.assert_array_equal(r.lower_rad, left.lower_rad)
-        np.testing.assert_array_equal(r.upper_rad, left.upper_rad)
-        assert r.sim.mjcf == f"{base}_right.xml" and left.sim.mjcf == f"{base}_left.xml"
+@pytest.mark.parametrize("base", ["leap", "amazinghand", "allegro", "shadow"])
+def test_left_and_right_profiles_mirror(base):
+    """A left profile is its right one with another side and model: the same joints (names, order, limits, rest,
+    caps), safety margin and retargeting settings (maps term for term); the mirrored model does the mirroring."""
+    r, left = load_hand_profile(f"{base}_right"), load_hand_profile(f"{base}_left")
+    assert (r.side, left.side) == ("right", "left") and (r.side_index, left.side_index) == (1, 0)
+    assert r.joint_names == left.joint_names
+    for field_ in ("lower_rad", "upper_rad", "rest_rad", "velocity_cap_rad_s"):
+        np.testing.assert_array_equal(getattr(r, field_), getattr(left, field_), err_msg=field_)
+    assert r.limit_margin_rad == left.limit_margin_rad and r.sim_only == left.sim_only
+    assert r.retarget == left.retarget
+    assert r.sim.fingers == left.sim.fingers and r.sim.origin_site == left.sim.origin_site
+    assert r.sim.mjcf == f"{base}_right.xml" and left.sim.mjcf == f"{base}_left.xml"
+    if r.sim.menagerie:  # the Menagerie's own left model (the sim-only hands)
+        assert left.sim.menagerie == r.sim.menagerie.replace("right_hand.xml", "left_hand.xml") != r.sim.menagerie
 
 
 # ------------------------------------------------------------------ validation errors

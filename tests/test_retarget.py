@@ -67,7 +67,7 @@ def test_amazinghand_spread_maps_to_abduction_toward_the_thumb(side):
 
 def test_joint_space_left_and_right_mirror():
     rng = np.random.default_rng(3)
-    for base in ("amazinghand", "leap"):
+    for base in ("amazinghand", "leap", "allegro", "shadow"):
         pr, pl = load_hand_profile(f"{base}_right"), load_hand_profile(f"{base}_left")
         rr, rl = JointSpaceRetargeter(pr), JointSpaceRetargeter(pl)
         for _ in range(20):
@@ -257,7 +257,8 @@ def test_which_leap_thumb_limits_are_used_where(leap, tmp_path):
 # ------------------------------------------------------------------ pipeline
 
 @pytest.mark.parametrize("name", ["leap_right", "leap_left", "amazinghand_right", "amazinghand_left",
-                                  "gripper_sts3215", "shadow_right", "allegro_right"])  # fmt: skip
+                                  "gripper_sts3215", "shadow_right", "shadow_left", "allegro_right",
+                                  "allegro_left"])  # fmt: skip
 def test_pipeline_contract(name):
     pipe = HandPipeline(name)
     p = pipe.profile

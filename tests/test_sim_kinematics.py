@@ -75,10 +75,22 @@ def test_thumb_opposes_the_index_finger(hand):
     assert thumb[1] < sc.site_in_hand_frame(hand, "palm")[1]  # the pinch happens on the palm side
 
 
-@pytest.mark.parametrize("pair", [("leap_left", "leap_right"), ("amazinghand_left", "amazinghand_right")])
-def test_left_model_is_the_mirror_image_of_the_right(pair):
+def _in_hand_frame(sc, hand: str, xpos: np.ndarray) -> np.ndarray:
+    """World points (n, 3) in the hand's root (canonical) frame."""
+    h = sc.hand(hand)
+    R = sc.data.xmat[h.palm_body_id].reshape(3, 3)
+    return (xpos - sc.data.xpos[h.palm_body_id]) @ R
+
+
+@pytest.mark.parametrize("base", ["leap", "amazinghand", "allegro", "shadow"])
+def test_left_model_is_the_mirror_image_of_the_right(base):
+    """The same joint angles put every site, body and geom of the left model at the mirror image (x -> -x in the
+    hand frame) of the right model's, over random poses within the limits."""
+    pair = (f"{base}_left", f"{base}_right")
     left, right = (MujocoScene.for_hand(h) for h in pair)
     prof = left.hand(pair[0]).profile
+    assert left.model.nbody == right.model.nbody and left.model.ngeom == right.model.ngeom
+    assert left.model.nsite == right.model.nsite
     rng = np.random.default_rng(3)
     sites = ["palm", *prof.sim.tip_sites, *prof.sim.base_sites]
     for _ in range(5):
@@ -89,6 +101,12 @@ def test_left_model_is_the_mirror_image_of_the_right(pair):
             np.testing.assert_allclose(
                 left.site_in_hand_frame(pair[0], s), MIRROR * right.site_in_hand_frame(pair[1], s), atol=1e-9, err_msg=s
             )
+        # every body and geom of the hand (the scene's floor and mount excluded), in model order: the generator
+        # writes both sides from one description, so the k-th element of one is the mirror of the other's
+        for kind in ("xpos", "geom_xpos"):
+            a = _in_hand_frame(left, pair[0], getattr(left.data, kind))
+            b = _in_hand_frame(right, pair[1], getattr(right.data, kind))
+            np.testing.assert_allclose(a[1:], MIRROR * b[1:], atol=1e-9, err_msg=kind)
 
 
 def test_two_hand_scene_is_mirror_symmetric_in_the_world():
@@ -116,10 +134,24 @@ def test_gripper_opening_separates_the_jaws():
     assert gaps[0] < 0.01 < gaps[1] < gaps[2]
 
 
-# ------------------------------------------------------------------ Allegro Hand (sim/allegro_right.xml)
+# ------------------------------------------------------------------ Allegro and Shadow, right and left
+# The tests below are written in the right hand's frame; a left hand's sites are mirrored into it (x -> -x), so
+# each assertion reads the same for both sides and checks the left model's own kinematics (its axes and signs).
+def _site_r(sc, hand: str, site: str) -> np.ndarray:
+    """``site`` of ``hand`` in the hand frame, the left hand's mirrored into the right hand's frame."""
+    p = sc.site_in_hand_frame(hand, site)
+    return p if sc.hand(hand).profile.side == "right" else MIRROR * p
+
+
+def _tip_r(sc, hand, q, site):
+    sc.reset({hand: q})
+    return _site_r(sc, hand, site)
+
+
 def _retargeted_tip_distances(hand: str, fingers: tuple[str, ...]) -> dict[str, dict[str, float]]:
-    """Flat, relaxed and fist human hands through the real pipeline (joint-space map, safety stage) into the
-    simulated servos, 1.5 s each: every ``fingers`` tip's distance to the palm site (m), per shape."""
+    """Flat, relaxed and fist human hands (both sides; the pipeline takes its profile's side) through the real
+    pipeline (joint-space map, safety stage) into the simulated servos, 1.5 s each: every ``fingers`` tip's
+    distance to the palm site (m), per shape."""
     from b2h_robot.retarget import HandPipeline
     from b2h_robot.skeleton.anatomy import named_shape
 
@@ -136,35 +168,40 @@ def _retargeted_tip_distances(hand: str, fingers: tuple[str, ...]) -> dict[str, 
     return dist
 
 
-AL = "allegro_right"
+AL_HANDS = ["allegro_right", "allegro_left"]
 AL_FINGERS = {"ff": "index", "mf": "middle", "rf": "ring"}
 
 
 def _al_tip(sc, site, **joints):
-    prof = sc.hand(AL).profile
+    """``site`` (right hand's frame, see ``_site_r``) with the profile's rest pose and ``joints`` set."""
+    (hand,) = sc.hands
+    prof = sc.hand(hand).profile
     q = prof.rest_rad.copy()
     for j, v in joints.items():
         q[prof.joint_index(j)] = v
     assert np.all(q >= prof.lower_rad) and np.all(q <= prof.upper_rad), joints
-    return _tip(sc, AL, q, site)
+    return _tip_r(sc, hand, q, site)
 
 
-def test_allegro_layout_size_and_mass():
-    """Fingers along -X from a 95 mm palm, index on the thumb side (+Z), the thumb beside the palm at rest."""
+@pytest.mark.parametrize("AL", AL_HANDS)
+def test_allegro_layout_size_and_mass(AL):
+    """Fingers along -X (right hand; +X for the left) from a 95 mm palm, index on the thumb side (+Z), the thumb
+    beside the palm at rest."""
     sc = MujocoScene.for_hand(AL)
     sc.reset()
-    s = {n: sc.site_in_hand_frame(AL, n) for n in ("index_tip", "middle_tip", "ring_tip", "thumb_tip", "middle_base")}
+    s = {n: _site_r(sc, AL, n) for n in ("index_tip", "middle_tip", "ring_tip", "thumb_tip", "middle_base")}
     assert s["middle_tip"][0] == pytest.approx(-(0.095 + 0.0007 + 0.0164 + 0.054 + 0.0384 + 0.0387), abs=1e-6)
     assert s["index_tip"][2] > s["middle_tip"][2] + 0.04 > s["ring_tip"][2] + 0.08
     assert s["thumb_tip"][2] > 0.15 and s["thumb_tip"][0] > s["middle_base"][0]  # out to the thumb side
     assert s["thumb_tip"][1] < 0.0  # rest thj0 = 0.3: already turned a little palm-ward
     m = sc.model
-    palm = m.body("right/palm").id
+    palm = m.body(f"{sc.hand(AL).profile.side}/palm").id
     assert m.body_subtreemass[palm] == pytest.approx(1.08, abs=0.005)  # the manual's ~1.08 kg
 
 
+@pytest.mark.parametrize("AL", AL_HANDS)
 @pytest.mark.parametrize("prefix", sorted(AL_FINGERS))
-def test_allegro_flexion_curls_each_finger_toward_the_palm(prefix):
+def test_allegro_flexion_curls_each_finger_toward_the_palm(prefix, AL):
     sc = MujocoScene.for_hand(AL)
     site = f"{AL_FINGERS[prefix]}_tip"
     y0 = _al_tip(sc, site)[1]
@@ -174,8 +211,9 @@ def test_allegro_flexion_curls_each_finger_toward_the_palm(prefix):
         assert y_pos < y0 - 0.02 < y0 + 0.002 < y_neg, (k, y0, y_pos, y_neg)  # palm = -Y; negative: back
 
 
+@pytest.mark.parametrize("AL", AL_HANDS)
 @pytest.mark.parametrize("prefix", sorted(AL_FINGERS))
-def test_allegro_j0_turns_a_flexed_fingertip_toward_the_thumb(prefix):
+def test_allegro_j0_turns_a_flexed_fingertip_toward_the_thumb(prefix, AL):
     """j0 turns the finger about its own long axis: positive swings a flexed tip to the thumb side (+Z)."""
     sc = MujocoScene.for_hand(AL)
     site = f"{AL_FINGERS[prefix]}_tip"
@@ -189,14 +227,15 @@ def test_allegro_j0_turns_a_flexed_fingertip_toward_the_thumb(prefix):
     np.testing.assert_allclose(_al_tip(sc, site, **{j0: 0.4}), straight, atol=1e-5)  # XML rounding
 
 
-def test_allegro_thumb_joints():
+@pytest.mark.parametrize("AL", AL_HANDS)
+def test_allegro_thumb_joints(AL):
     sc = MujocoScene.for_hand(AL)
     prof = sc.hand(AL).profile
     lo, hi = (float(b[prof.joint_index("thj0")]) for b in (prof.lower_rad, prof.upper_rad))
     # thj0 swings the thumb from beside the palm to under it (-Y), toward the middle of the hand
     beside, under = _al_tip(sc, "thumb_tip", thj0=lo), _al_tip(sc, "thumb_tip", thj0=hi)
     assert under[1] < beside[1] - 0.08 and under[2] < beside[2] - 0.05, (beside, under)
-    # thj2, thj3 curl the thumb toward the fingers (-X)
+    # thj2, thj3 curl the thumb toward the fingers (-X in the right hand's frame)
     x0 = _al_tip(sc, "thumb_tip")[0]
     for j in ("thj2", "thj3"):
         assert _al_tip(sc, "thumb_tip", **{j: 0.8})[0] < x0 - 0.02, j
@@ -207,10 +246,11 @@ def test_allegro_thumb_joints():
     assert _al_tip(sc, "thumb_tip", thj1=0.6, **curled)[2] < z0 - 0.02
     # an opposed, curled thumb comes to the index fingertip's side of the palm when the index curls too
     pinch_thumb = _al_tip(sc, "thumb_tip", thj0=1.3, thj1=0.9, thj2=0.6, thj3=0.6)
-    assert pinch_thumb[1] < sc.site_in_hand_frame(AL, "palm")[1] - 0.05
+    assert pinch_thumb[1] < _site_r(sc, AL, "palm")[1] - 0.05
 
 
-def test_allegro_retargeted_flat_relaxed_fist_are_ordered():
+@pytest.mark.parametrize("AL", AL_HANDS)
+def test_allegro_retargeted_flat_relaxed_fist_are_ordered(AL):
     """The real pipeline (joint-space map, safety stage) and servos: a fist curls nearer the palm than flat."""
     dist = _retargeted_tip_distances(AL, ("index", "middle", "ring", "thumb"))
     for f in ("index", "middle", "ring"):
@@ -221,21 +261,24 @@ def test_allegro_retargeted_flat_relaxed_fist_are_ordered():
 
 
 # ------------------------------------------------------------------ Shadow Dexterous Hand (sim/shadow_right.xml)
-SH = "shadow_right"
+SH_HANDS = ["shadow_right", "shadow_left"]
 SH_FINGERS = {"FF": "index", "MF": "middle", "RF": "ring", "LF": "pinky"}
 
 
 def _sh_tip(sc, site, **joints):
-    """``site`` in the hand frame with the profile's rest pose and ``joints`` (names without ``rh_``) set."""
-    prof = sc.hand(SH).profile
+    """``site`` (right hand's frame, see ``_site_r``) with the profile's rest pose and ``joints`` (names without
+    ``rh_``) set."""
+    (hand,) = sc.hands
+    prof = sc.hand(hand).profile
     q = prof.rest_rad.copy()
     for j, v in joints.items():
         q[prof.joint_index(f"rh_{j}")] = v
     assert np.all(q >= prof.lower_rad) and np.all(q <= prof.upper_rad), joints
-    return _tip(sc, SH, q, site)
+    return _tip_r(sc, hand, q, site)
 
 
-def test_shadow_layout_size_and_mass():
+@pytest.mark.parametrize("SH", SH_HANDS)
+def test_shadow_layout_size_and_mass(SH):
     """Knuckles 95 / 99 / 95 / 86.5 mm from the wrist, 22 mm apart; 45 + 25 + 26 mm fingers; the thumb at 45 deg."""
     sc = MujocoScene.for_hand(SH)
     q0 = {j: 0.0 for j in ("FFJ2", "FFJ1", "MFJ2", "MFJ1", "RFJ2", "RFJ1", "LFJ5", "LFJ2", "LFJ1", "THJ4")}
@@ -250,11 +293,13 @@ def test_shadow_layout_size_and_mass():
     # in the palm plane, 45 deg between the fingers' direction (-X) and the thumb side (+Z)
     np.testing.assert_allclose(thumb / np.linalg.norm(thumb), [-np.sqrt(0.5), 0.0, np.sqrt(0.5)], atol=1e-4)
     m = sc.model
-    assert m.body_subtreemass[m.body("right/palm").id] == pytest.approx(0.80, abs=0.005)  # hand without forearm
+    side = sc.hand(SH).profile.side
+    assert m.body_subtreemass[m.body(f"{side}/palm").id] == pytest.approx(0.80, abs=0.005)  # hand without forearm
 
 
+@pytest.mark.parametrize("SH", SH_HANDS)
 @pytest.mark.parametrize("f", sorted(SH_FINGERS))
-def test_shadow_flexion_curls_each_finger_toward_the_palm(f):
+def test_shadow_flexion_curls_each_finger_toward_the_palm(f, SH):
     sc = MujocoScene.for_hand(SH)
     site = f"{SH_FINGERS[f]}_tip"
     y0 = _sh_tip(sc, site)[1]
@@ -264,8 +309,9 @@ def test_shadow_flexion_curls_each_finger_toward_the_palm(f):
     assert _sh_tip(sc, site, **{f"{f}J3": -0.2})[1] > y0 + 0.01  # J3 can bend back (-15 deg)
 
 
+@pytest.mark.parametrize("SH", SH_HANDS)
 @pytest.mark.parametrize("f, sign", [("FF", -1.0), ("MF", -1.0), ("RF", 1.0), ("LF", 1.0)])
-def test_shadow_j4_abduction_directions(f, sign):
+def test_shadow_j4_abduction_directions(f, sign, SH):
     """Positive J4: FF, MF away from the thumb (FF toward the middle finger), RF, LF toward the thumb side (+Z)."""
     sc = MujocoScene.for_hand(SH)
     site = f"{SH_FINGERS[f]}_tip"
@@ -278,7 +324,8 @@ def test_shadow_j4_abduction_directions(f, sign):
         assert np.linalg.norm(_sh_tip(sc, site, FFJ4=0.3) - mid) < np.linalg.norm(_sh_tip(sc, site) - mid) - 0.01
 
 
-def test_shadow_lfj5_cups_the_palm():
+@pytest.mark.parametrize("SH", SH_HANDS)
+def test_shadow_lfj5_cups_the_palm(SH):
     """LFJ5 lifts the little finger's metacarpal palm-ward and toward the thumb side."""
     sc = MujocoScene.for_hand(SH)
     for site in ("pinky_base", "pinky_tip"):
@@ -288,9 +335,10 @@ def test_shadow_lfj5_cups_the_palm():
     np.testing.assert_allclose(_sh_tip(sc, "ring_tip", LFJ5=0.7), _sh_tip(sc, "ring_tip", LFJ5=0.0), atol=1e-9)
 
 
-def test_shadow_thumb_joints():
+@pytest.mark.parametrize("SH", SH_HANDS)
+def test_shadow_thumb_joints(SH):
     sc = MujocoScene.for_hand(SH)
-    palm = sc.site_in_hand_frame(SH, "palm")
+    palm = _site_r(sc, SH, "palm")
     rest = _sh_tip(sc, "thumb_tip", THJ4=0.0)
     # THJ4 lifts the thumb out of the palm plane to the palm side (abduction into opposition)
     lifted = _sh_tip(sc, "thumb_tip", THJ4=1.2)
@@ -305,7 +353,7 @@ def test_shadow_thumb_joints():
     assert toward[2] < lifted[2] - 0.03 < away[2] - 0.06, (lifted, toward, away)
     # THJ2, THJ1 curl the thumb toward the fingers: in the palm plane toward the first finger's side at THJ4 = 0,
     # back toward the palm face when it is opposed
-    index_base = sc.site_in_hand_frame(SH, "index_base")
+    index_base = _site_r(sc, SH, "index_base")
     for j in ("THJ2", "THJ1"):
         curled = _sh_tip(sc, "thumb_tip", THJ4=0.0, **{j: 0.6})
         assert np.linalg.norm(curled - index_base) < np.linalg.norm(rest - index_base) - 0.01, j
@@ -328,7 +376,7 @@ def test_shadow_thumb_joints():
 )  # fmt: skip
 def test_shadow_thumb_opposes_every_finger(finger, pose):
     """The thumb tip meets each fingertip within the joint ranges (the little finger needs LFJ5's cupping)."""
-    sc = MujocoScene.for_hand(SH)
+    sc = MujocoScene.for_hand("shadow_right")
     gap = np.linalg.norm(_sh_tip(sc, "thumb_tip", **pose) - _sh_tip(sc, f"{finger}_tip", **pose))
     assert gap < 0.005, gap
     if finger == "pinky":
@@ -336,7 +384,8 @@ def test_shadow_thumb_opposes_every_finger(finger, pose):
         assert np.linalg.norm(_sh_tip(sc, "thumb_tip", **flat_palm) - _sh_tip(sc, "pinky_tip", **flat_palm)) > 0.03
 
 
-def test_shadow_retargeted_flat_relaxed_fist_are_ordered():
+@pytest.mark.parametrize("SH", SH_HANDS)
+def test_shadow_retargeted_flat_relaxed_fist_are_ordered(SH):
     """The real pipeline (joint-space map, safety stage) and servos: a fist curls nearer the palm than flat."""
     dist = _retargeted_tip_distances(SH, ("index", "middle", "ring", "pinky", "thumb"))
     for f in ("index", "middle", "ring", "pinky"):

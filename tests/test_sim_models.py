@@ -16,7 +16,7 @@ from b2h_robot.sim.scene import MujocoScene, SimModelError, bind_hand  # noqa: E
 
 HANDS = [
     "leap_right", "leap_left", "amazinghand_right", "amazinghand_left", "gripper_sts3215", "allegro_right",
-    "shadow_right",
+    "allegro_left", "shadow_right", "shadow_left",
 ]  # fmt: skip
 
 

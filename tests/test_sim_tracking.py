@@ -28,7 +28,11 @@ def sinusoid_targets(prof, t_s: float, freq_hz: float = 0.5, frac: float = 0.8) 
     return np.clip(prof.rest_rad + w * (q - prof.rest_rad), prof.lower_rad, prof.upper_rad)
 
 
-@pytest.mark.parametrize("hand", ["leap_right", "amazinghand_left", "gripper_sts3215", "allegro_right", "shadow_right"])
+TRACKED = ["leap_right", "amazinghand_left", "gripper_sts3215", "allegro_right", "allegro_left", "shadow_right",
+           "shadow_left"]  # fmt: skip
+
+
+@pytest.mark.parametrize("hand", TRACKED)
 def test_joints_track_60hz_commands_within_a_few_degrees(hand):
     sc = MujocoScene.for_hand(hand, dt_s=1 / 60)
     prof = sc.hand(hand).profile
@@ -137,8 +141,9 @@ def test_menagerie_root_errors_are_clear(tmp_path, monkeypatch):
         MujocoScene.for_hand("leap_right", menagerie=True, menagerie_root=tmp_path)
 
 
-def test_allegro_loads_our_mjcf_by_default_and_a_menagerie_model_with_menagerie_1(tmp_path):
-    """The profile names both: sim/allegro_right.xml by default, ``wonik_allegro/right_hand.xml`` under a root.
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_allegro_loads_our_mjcf_by_default_and_a_menagerie_model_with_menagerie_1(tmp_path, side):
+    """The profile names both: sim/allegro_<side>.xml by default, ``wonik_allegro/<side>_hand.xml`` under a root.
 
     No Allegro Menagerie model is available offline, so the Menagerie tree here holds a stand-in (our model with
     the actuators renamed as Menagerie names them, ``ffa0`` ...): what is checked is the path resolution and the
@@ -148,22 +153,23 @@ def test_allegro_loads_our_mjcf_by_default_and_a_menagerie_model_with_menagerie_
 
     from b2h_robot.resources import resource_path
 
-    ours = MujocoScene.for_hand("allegro_right")
-    assert ours.source == str(resource_path("sim", "allegro_right.xml"))
-    model = tmp_path / "menagerie" / "wonik_allegro" / "right_hand.xml"
+    hand = f"allegro_{side}"
+    ours = MujocoScene.for_hand(hand)
+    assert ours.source == str(resource_path("sim", f"{hand}.xml"))
+    model = tmp_path / "menagerie" / "wonik_allegro" / f"{side}_hand.xml"
     model.parent.mkdir(parents=True)
-    xml = resource_path("sim", "allegro_right.xml").read_text()
+    xml = resource_path("sim", f"{hand}.xml").read_text()
     model.write_text(re.sub(r'<position name="(\w\w)j(\d)"', r'<position name="\1a\2"', xml))
-    sc = MujocoScene.for_hand("allegro_right", menagerie=True, menagerie_root=tmp_path / "menagerie")
+    sc = MujocoScene.for_hand(hand, menagerie=True, menagerie_root=tmp_path / "menagerie")
     assert sc.source == str(model)
     m = sc.model
-    assert {m.actuator(i).name for i in range(m.nu)} >= {"right/ffa0", "right/tha3"}
-    prof = sc.hand("allegro_right").profile
+    assert {m.actuator(i).name for i in range(m.nu)} >= {f"{side}/ffa0", f"{side}/tha3"}
+    prof = sc.hand(hand).profile
     q = prof.rest_rad.copy()
     q[prof.joint_index("mfj1")] = 1.0
     for _ in range(60):
-        sc.step({"allegro_right": q})
-    assert sc.joint_positions("allegro_right")[prof.joint_index("mfj1")] == pytest.approx(1.0, abs=0.03)
+        sc.step({hand: q})
+    assert sc.joint_positions(hand)[prof.joint_index("mfj1")] == pytest.approx(1.0, abs=0.03)
 
 
 def test_shadow_loads_our_mjcf_by_default_and_a_menagerie_model_with_menagerie_1(tmp_path):
@@ -197,3 +203,31 @@ def test_shadow_loads_our_mjcf_by_default_and_a_menagerie_model_with_menagerie_1
     model.write_text(coupled)
     with pytest.raises(SimModelError, match=r"no actuator drives joint\(s\) .*rh_FFJ2.*rh_FFJ1"):
         MujocoScene.for_hand("shadow_right", menagerie=True, menagerie_root=root)
+
+
+def test_shadow_left_menagerie_model_binds_through_its_lh_joint_names(tmp_path, monkeypatch):
+    """The Menagerie's left Shadow Hand names its joints ``lh_*``, where the profile keeps the right hand's ``rh_*``
+    (as every left profile keeps the right one's names): with menagerie=1 the prefix map binds them.
+
+    The stand-in Menagerie model is our sim/shadow_left.xml with every ``rh_`` name turned into ``lh_``.
+    """
+    from b2h_robot.resources import resource_path
+    from b2h_robot.sim import menagerie
+
+    model = tmp_path / "shadow_hand" / "left_hand.xml"
+    model.parent.mkdir(parents=True)
+    model.write_text(resource_path("sim", "shadow_left.xml").read_text().replace('"rh_', '"lh_'))
+    sc = MujocoScene.for_hand("shadow_left", menagerie=True, menagerie_root=tmp_path)
+    h = sc.hand("shadow_left")
+    assert sc.source == str(model)
+    assert h.model_joint_names[:2] == ("left/lh_FFJ4", "left/lh_FFJ3")
+    assert all(n.startswith("left/lh_") for n in h.model_joint_names)
+    q = h.profile.rest_rad.copy()
+    q[h.profile.joint_index("rh_MFJ3")] = 1.0
+    for _ in range(60):
+        sc.step({"shadow_left": q})
+    assert sc.joint_positions("shadow_left")[h.profile.joint_index("rh_MFJ3")] == pytest.approx(1.0, abs=0.03)
+    # without the prefix map the profile's rh_* names are looked for, and the refusal names them
+    monkeypatch.setattr(menagerie, "MENAGERIE_JOINT_PREFIX", {})
+    with pytest.raises(SimModelError, match="rh_FFJ4"):
+        MujocoScene.for_hand("shadow_left", menagerie=True, menagerie_root=tmp_path)

@@ -138,6 +138,26 @@ def test_model_elbows_and_wrists_sit_where_the_skeleton_puts_them(hand):
         ar.reset()
 
 
+@pytest.mark.parametrize("hand", sorted(h for h, (left, _) in UPPER_BODY_HANDS.items() if left is not None))
+def test_two_handed_robots_are_mirror_symmetric(hand):
+    """The same angles on both arms and both hands put the left hand's sites at the mirror image (world x -> -x,
+    the robot's midplane) of the right's: the left wrist carries the real left hand, mounted as the right."""
+    sc = MujocoScene.upper_body(hand)
+    left, right = UPPER_BODY_HANDS[hand]
+    prof = sc.hand(left).profile
+    rng = np.random.default_rng(8)
+    n = len(ARM_JOINT_NAMES) // 2
+    for _ in range(3):
+        q = rng.uniform(prof.lower_rad, prof.upper_rad)
+        arm = rng.uniform(ARM_LOWER_RAD[:n], ARM_UPPER_RAD[:n])
+        sc.reset({left: q, right: q})
+        sc.set_arm_pose(np.concatenate([arm, arm]))
+        for s in ("palm", *prof.sim.tip_sites, *prof.sim.base_sites):
+            np.testing.assert_allclose(
+                sc.site_position(left, s), [-1.0, 1.0, 1.0] * sc.site_position(right, s), atol=1e-9, err_msg=s
+            )
+
+
 def _frame(k, rate, hands, arms):
     t = k / rate
     robot = {}
@@ -186,8 +206,8 @@ def test_sink_drives_arms_and_hands_and_reports_tracking(tmp_path):
     [
         ("gripper", ("gripper_sts3215",)),
         ("amazinghand", ("amazinghand_left", "amazinghand_right")),
-        ("allegro", ("allegro_right",)),  # right-hand profile only: the left wrist carries a flange
-        ("shadow", ("shadow_right",)),  # the same
+        ("allegro", ("allegro_left", "allegro_right")),
+        ("shadow", ("shadow_left", "shadow_right")),
     ],
 )
 def test_other_hands_at_the_wrists(hand, hands):
@@ -198,12 +218,13 @@ def test_other_hands_at_the_wrists(hand, hands):
         s.write(_frame(k, 60, hands, _waving))
     m = s.metrics()
     if hand == "shadow":
-        # the hand continues the forearm: elbow -> wrist -> the middle fingertip ~0.2 m further on
+        # each hand continues its forearm: elbow -> wrist -> the middle fingertip ~0.2 m further on
         d = s.scene.data
-        elbow, wrist = (d.site(f"right_{n}").xpos for n in ("elbow", "wrist"))
-        tip = s.scene.site_position("shadow_right", "middle_tip")
-        fore = (wrist - elbow) / np.linalg.norm(wrist - elbow)
-        assert 0.18 < (tip - wrist) @ fore < 0.25, (tip - wrist) @ fore
+        for side in ("left", "right"):
+            elbow, wrist = (d.site(f"{side}_{n}").xpos for n in ("elbow", "wrist"))
+            tip = s.scene.site_position(f"shadow_{side}", "middle_tip")
+            fore = (wrist - elbow) / np.linalg.norm(wrist - elbow)
+            assert 0.18 < (tip - wrist) @ fore < 0.25, (side, (tip - wrist) @ fore)
     s.close()
     assert set(m["tracking"]) == set(hands) and m["missing_commands"] == 0
 

@@ -39,7 +39,9 @@ SHIPPED_PROFILES = (
     "amazinghand_left",
     "gripper_sts3215",
     "shadow_right",
+    "shadow_left",
     "allegro_right",
+    "allegro_left",
 )
 
 

@@ -1,10 +1,14 @@
-"""Generator of ``sim/allegro_right.xml``: the Wonik Allegro Hand (v3/v4), right hand, in primitive geometry.
+"""Generator of ``sim/allegro_right.xml`` and ``sim/allegro_left.xml``: the Wonik Allegro Hand (v3/v4) in primitive
+geometry.
 
 Called by :mod:`b2h_robot.sim.build` (``python -m b2h_robot.sim.build`` writes every model; the staleness test
-compares the committed file with this output).  Frame: the canonical hand frame of every hand model of ours
-(origin at the wrist mount, palm normal -Y, fingers along -X, thumb side +Z; docs/conventions.md).  Joint names
-and limits come from ``hw/allegro_right.toml`` (the profile is the authority; the generator writes its limits
-into the joint ranges and actuator ctrlranges).
+compares the committed files with this output).  Frame: the canonical hand frame of every hand model of ours
+(origin at the wrist mount, palm normal -Y, fingers along -X for the right hand, thumb side +Z;
+docs/conventions.md).  Joint names and limits come from ``hw/allegro_<side>.toml`` (the profile is the authority;
+the generator writes its limits into the joint ranges and actuator ctrlranges).  Everything below is written for
+the right hand; the left hand (Wonik's left Allegro Hand, the mirror image of the right) is that geometry mirrored
+in the X = 0 plane as :mod:`b2h_robot.sim.build` mirrors LEAP (positions and geom directions x -> -x, hinge axes
+a -> -M a), so the same joint angle gives the mirrored motion and every sign below holds for both hands.
 
 Dimensions are the vendor's published kinematics of the Allegro Hand (Wonik Robotics: the user's manual and the
 kinematic description that ships with its ROS driver), turned into our frame:
@@ -38,7 +42,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from b2h_robot.sim.build import _chain, _f, _finish, _header, _ranges, _v
+from b2h_robot.sim.build import _chain, _f, _finish, _header, _ranges, _Side, _v
 
 #: joint torque capped at ~0.7 N m (the manual's maximum joint torque); the real hand runs a torque-level PD of
 #: its own, these gains are ours: a 60 Hz command stream is tracked within ~1.5 deg against gravity
@@ -65,19 +69,20 @@ _TH_SEG = {"j1_j2": 0.0177, "j2_j3": 0.0514, "j3_tip": 0.0543}
 _MASS = {"palm": 0.42, "base": 0.03, "proximal": 0.065, "medial": 0.04, "distal": 0.03}  # kg; 0.165 per finger
 
 
-def _box_along(d: np.ndarray, length: float, half_normal: float, half_across: float) -> str:
+def _box_along(sd: _Side, d: np.ndarray, length: float, half_normal: float, half_across: float) -> str:
     """Attributes of a box from 0 to ``length`` along ``d`` (unit, perpendicular to the palm normal).
 
-    The box's own axes are explicit: z along ``d``, y the back-of-hand normal (+Y), x = y cross z (across).
+    The box's own axes are explicit: z along ``d``, y the back-of-hand normal (+Y), x = y cross z (across); all
+    given for the right hand and mirrored by ``sd`` (a box is its own mirror image about its axes).
     """
     y = np.array([0.0, 1.0, 0.0])
     x = np.cross(y, d)
     c = 0.5 * length * d
-    return (f'type="box" pos="{_v(c)}" size="{_f(half_across)} {_f(half_normal)} {_f(length / 2)}" '
-            f'xyaxes="{_v(x)} {_v(y)}"')  # fmt: skip
+    return (f'type="box" pos="{sd.p(c)}" size="{_f(half_across)} {_f(half_normal)} {_f(length / 2)}" '
+            f'xyaxes="{sd.p(x)} {sd.p(y)}"')  # fmt: skip
 
 
-def _finger(name: str, prefix: str, sgn: float, rng: dict) -> list[str]:
+def _finger(sd: _Side, name: str, prefix: str, sgn: float, rng: dict) -> list[str]:
     d = np.array([-np.cos(_CANT_RAD * sgn), 0.0, np.sin(_CANT_RAD * sgn)])  # distal direction
     flex = np.cross(d, (0.0, -1.0, 0.0))  # across the palm: positive curls d toward the palm (-Y)
     base = np.array([_MIDDLE_BASE_X + abs(sgn) * _SIDE_SETBACK, 0.0, sgn * _FINGER_PITCH])
@@ -87,33 +92,33 @@ def _finger(name: str, prefix: str, sgn: float, rng: dict) -> list[str]:
     tip_c = g["j3_tip"] - _TIP_R
 
     def jn(k: int, axis: np.ndarray) -> str:
-        return f'<joint name="{prefix}j{k}" axis="{_v(axis)}" range="{_f(j[k][0])} {_f(j[k][1])}"/>'
+        return f'<joint name="{prefix}j{k}" axis="{sd.ax(axis)}" range="{_f(j[k][0])} {_f(j[k][1])}"/>'
 
     def box(length: float, mat: str, m: float) -> str:
-        return f'<geom {_box_along(d, length, hn, ha)} material="{mat}" mass="{_f(m)}"/>'
+        return f'<geom {_box_along(sd, d, length, hn, ha)} material="{mat}" mass="{_f(m)}"/>'
 
     ind = "      "
     return [
         f"{ind}<!-- {name} ({prefix}) -->",
-        f'{ind}<site name="{name}_base" pos="{_v(base + g["j0_j1"] * d)}"/>',
+        f'{ind}<site name="{name}_base" pos="{sd.p(base + g["j0_j1"] * d)}"/>',
         *_chain(ind, [
-            (f'<body name="{prefix}_base" pos="{_v(base)}">', [jn(0, d), box(g["j0_j1"], "servo", _MASS["base"])]),
-            (f'<body name="{prefix}_proximal" pos="{_v(g["j0_j1"] * d)}">',
+            (f'<body name="{prefix}_base" pos="{sd.p(base)}">', [jn(0, d), box(g["j0_j1"], "servo", _MASS["base"])]),
+            (f'<body name="{prefix}_proximal" pos="{sd.p(g["j0_j1"] * d)}">',
              [jn(1, flex), box(g["j1_j2"], "link", _MASS["proximal"])]),
-            (f'<body name="{prefix}_medial" pos="{_v(g["j1_j2"] * d)}">',
+            (f'<body name="{prefix}_medial" pos="{sd.p(g["j1_j2"] * d)}">',
              [jn(2, flex), box(g["j2_j3"], "servo", _MASS["medial"])]),
-            (f'<body name="{prefix}_distal" pos="{_v(g["j2_j3"] * d)}">', [
+            (f'<body name="{prefix}_distal" pos="{sd.p(g["j2_j3"] * d)}">', [
                 jn(3, flex),
                 box(tip_c, "link", _MASS["distal"] * 0.6),
-                f'<geom type="sphere" pos="{_v(tip_c * d)}" size="{_f(_TIP_R)}" material="tip" '
+                f'<geom type="sphere" pos="{sd.p(tip_c * d)}" size="{_f(_TIP_R)}" material="tip" '
                 f'mass="{_f(_MASS["distal"] * 0.4)}"/>',
-                f'<site name="{name}_tip" pos="{_v(g["j3_tip"] * d)}"/>',
+                f'<site name="{name}_tip" pos="{sd.p(g["j3_tip"] * d)}"/>',
             ]),
         ]),
     ]  # fmt: skip
 
 
-def _thumb(rng: dict) -> list[str]:
+def _thumb(sd: _Side, rng: dict) -> list[str]:
     u, a0 = _TH_U, _TH_A0
     flex = np.array([0.0, -1.0, 0.0])  # thj2, thj3: curl the thumb (+Z) toward the fingers (-X)
     hn, ha = _LINK_HALF
@@ -122,55 +127,58 @@ def _thumb(rng: dict) -> list[str]:
     j = {k: rng[f"thj{k}"] for k in range(4)}
 
     def jn(k: int, axis: np.ndarray) -> str:
-        return f'<joint name="thj{k}" axis="{_v(axis)}" range="{_f(j[k][0])} {_f(j[k][1])}"/>'
+        return f'<joint name="thj{k}" axis="{sd.ax(axis)}" range="{_f(j[k][0])} {_f(j[k][1])}"/>'
 
     def box(length: float, mat: str, m: float) -> str:
-        return f'<geom {_box_along(u, length, hn, ha)} material="{mat}" mass="{_f(m)}"/>'
+        return f'<geom {_box_along(sd, u, length, hn, ha)} material="{mat}" mass="{_f(m)}"/>'
 
     ind = "      "
     # the thumb's base block: from the thj0 axis out to thj1 (the motor housing on the back of the palm)
     hub_len = float(np.linalg.norm(_TH_J1))
-    hub = f'type="box" pos="{_v(0.5 * _TH_J1)}" size="0.015 0.015 {_f(hub_len / 2)}" zaxis="{_v(_TH_J1 / hub_len)}"'
+    hub = (f'type="box" pos="{sd.p(0.5 * _TH_J1)}" size="0.015 0.015 {_f(hub_len / 2)}" '
+           f'zaxis="{sd.p(_TH_J1 / hub_len)}"')  # fmt: skip
     return [
         f"{ind}<!-- thumb (th) -->",
-        f'{ind}<site name="thumb_base" pos="{_v(_TH_BASE)}"/>',
+        f'{ind}<site name="thumb_base" pos="{sd.p(_TH_BASE)}"/>',
         *_chain(ind, [
-            (f'<body name="th_base" pos="{_v(_TH_BASE)}">',
+            (f'<body name="th_base" pos="{sd.p(_TH_BASE)}">',
              [jn(0, a0), f'<geom {hub} material="servo" mass="{_f(_MASS["base"])}"/>']),
-            (f'<body name="th_proximal" pos="{_v(_TH_J1)}">',
+            (f'<body name="th_proximal" pos="{sd.p(_TH_J1)}">',
              [jn(1, u), box(s["j1_j2"], "servo", _MASS["proximal"] * 0.4)]),
-            (f'<body name="th_medial" pos="{_v(s["j1_j2"] * u)}">',
+            (f'<body name="th_medial" pos="{sd.p(s["j1_j2"] * u)}">',
              [jn(2, flex), box(s["j2_j3"], "link", _MASS["proximal"] * 0.6 + _MASS["medial"] * 0.5)]),
-            (f'<body name="th_distal" pos="{_v(s["j2_j3"] * u)}">', [
+            (f'<body name="th_distal" pos="{sd.p(s["j2_j3"] * u)}">', [
                 jn(3, flex),
                 box(tip_c, "servo", _MASS["medial"] * 0.5 + _MASS["distal"] * 0.6),
-                f'<geom type="sphere" pos="{_v(tip_c * u)}" size="{_f(_TIP_R)}" material="tip" '
+                f'<geom type="sphere" pos="{sd.p(tip_c * u)}" size="{_f(_TIP_R)}" material="tip" '
                 f'mass="{_f(_MASS["distal"] * 0.4)}"/>',
-                f'<site name="thumb_tip" pos="{_v(s["j3_tip"] * u)}"/>',
+                f'<site name="thumb_tip" pos="{sd.p(s["j3_tip"] * u)}"/>',
             ]),
         ]),
     ]  # fmt: skip
 
 
-def allegro_xml() -> str:
-    rng = _ranges("allegro_right")
+def allegro_xml(side: str = "right") -> str:
+    """The model of the ``side`` ("right" | "left") hand: the right hand's geometry, mirrored for the left."""
+    sd = _Side(side)
+    rng = _ranges(f"allegro_{side}")
     hl, hn, ha = _PALM_HALF
-    L = _header("allegro_right", SERVO_ALLEGRO)
+    L = _header(f"allegro_{side}", SERVO_ALLEGRO)
     L += [
         "  <worldbody>",
         '    <body name="palm">',
-        f'      <geom name="palm" type="box" pos="{_v((-hl, _PALM_BACK_Y, 0.0))}" size="{_v((hl, hn, ha))}" '
+        f'      <geom name="palm" type="box" pos="{sd.p((-hl, _PALM_BACK_Y, 0.0))}" size="{_v((hl, hn, ha))}" '
         f'material="palm" mass="{_f(_MASS["palm"])}"/>',
-        '      <geom name="wrist_mount" type="cylinder" pos="0.004 0.0093 0" zaxis="1 0 0" size="0.03 0.004" '
-        'material="servo" mass="0"/>',
-        f'      <site name="palm" pos="{_v((-hl, 0.0, 0.0))}"/>',
+        f'      <geom name="wrist_mount" type="cylinder" pos="{sd.p((0.004, _PALM_BACK_Y, 0.0))}" '
+        f'zaxis="{sd.p((1.0, 0.0, 0.0))}" size="0.03 0.004" material="servo" mass="0"/>',
+        f'      <site name="palm" pos="{sd.p((-hl, 0.0, 0.0))}"/>',
         '      <site name="wrist" pos="0 0 0"/>',
     ]
     for name, (prefix, sgn) in _FINGERS.items():
-        L += _finger(name, prefix, sgn, rng)
-    L += _thumb(rng)
+        L += _finger(sd, name, prefix, sgn, rng)
+    L += _thumb(sd, rng)
     L += ["    </body>", "  </worldbody>"]
     return _finish(L, list(rng.items()))
 
 
-ALLEGRO_MODELS = {"allegro_right.xml": allegro_xml}
+ALLEGRO_MODELS = {f"allegro_{side}.xml": (lambda side=side: allegro_xml(side)) for side in ("right", "left")}

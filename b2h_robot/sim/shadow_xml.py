@@ -1,11 +1,18 @@
-"""Generator of ``sim/shadow_right.xml``: the Shadow Dexterous Hand (E series), right hand, in primitive geometry.
+"""Generator of ``sim/shadow_right.xml`` and ``sim/shadow_left.xml``: the Shadow Dexterous Hand (E series) in
+primitive geometry.
 
 Called by :mod:`b2h_robot.sim.build` (``python -m b2h_robot.sim.build`` writes every model; the staleness test
-compares the committed file with this output).  Frame: the canonical hand frame of every hand model of ours
-(origin at the wrist mount, palm normal -Y, fingers along -X, thumb side +Z; docs/conventions.md).  Joint names
-and limits come from ``hw/shadow_right.toml`` (the profile is the authority; the generator writes its limits
-into the joint ranges and actuator ctrlranges).  The wrist (WRJ2, WRJ1) is not modelled as joints: it is not in
-the profile and stays at 0, so the wrist housing is fixed geometry and the origin is the WRJ1 (flexion) axis.
+compares the committed files with this output).  Frame: the canonical hand frame of every hand model of ours
+(origin at the wrist mount, palm normal -Y, fingers along -X for the right hand, thumb side +Z;
+docs/conventions.md).  Joint names and limits come from ``hw/shadow_<side>.toml`` (the profile is the authority;
+the generator writes its limits into the joint ranges and actuator ctrlranges).  Everything below is written for
+the right hand; the left hand (Shadow's left hand, the mirror image of the right) is that geometry mirrored in
+the X = 0 plane as :mod:`b2h_robot.sim.build` mirrors LEAP (positions and geom directions x -> -x, hinge axes
+a -> -M a), so the same joint angle gives the mirrored motion and every sign below holds for both hands; both
+models use the profile's joint names (``rh_*``, the same on both sides, as every left profile of ours keeps the
+right one's names; the vendor calls the left hand's ``lh_*``).  The wrist (WRJ2, WRJ1) is not modelled as
+joints: it is not in the profile and stays at 0, so the wrist housing is fixed geometry and the origin is the WRJ1
+(flexion) axis.
 
 Dimensions are Shadow Robot Company's published figures for the E-series hand (technical specification, user
 manual, and the link lengths of its published kinematic description), turned into our frame; no XML or mesh of
@@ -52,7 +59,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from b2h_robot.sim.build import _chain, _f, _finish, _fr, _header, _ranges, _v
+from b2h_robot.sim.build import _chain, _f, _finish, _fr, _header, _ranges, _Side, _v
 
 #: the real hand's joints are tendon-driven from motors in the forearm under the vendor's own position control;
 #: these gains are ours: a 60 Hz command stream is tracked within ~1.5 deg against gravity
@@ -84,95 +91,100 @@ _MASS = {
 }  # fmt: skip  # kg; 0.80 in all
 
 
-def _capsule(d: np.ndarray, length: float, r: float, mat: str, m: float, start: float = 0.0) -> str:
+def _capsule(
+    sd: _Side, d: np.ndarray, length: float, r: float, mat: str, m: float, start: float = 0.0
+) -> str:  # fmt: skip
     """A capsule along ``d`` whose rounded ends reach from ``start`` to ``length`` (its ends stay on the segment)."""
     a, b = (start + r) * d, (length - r) * d
-    return f'<geom type="capsule" fromto="{_v(a)} {_v(b)}" size="{_f(r)}" material="{mat}" mass="{_f(m)}"/>'
+    return f'<geom type="capsule" fromto="{sd.p(a)} {sd.p(b)}" size="{_f(r)}" material="{mat}" mass="{_f(m)}"/>'
 
 
-def _knuckle_geom(r: float = 0.0095, half: float = 0.0095) -> str:
-    return (f'<geom type="cylinder" size="{_f(r)} {_f(half)}" zaxis="0 0 1" material="servo" '
+def _knuckle_geom(sd: _Side, r: float = 0.0095, half: float = 0.0095) -> str:
+    return (f'<geom type="cylinder" size="{_f(r)} {_f(half)}" zaxis="{sd.p((0.0, 0.0, 1.0))}" material="servo" '
             f'mass="{_f(_MASS["knuckle"])}"/>')  # fmt: skip
 
 
-def _finger(name: str, prefix: str, base: np.ndarray, rng: dict, ind: str) -> list[str]:
+def _finger(sd: _Side, name: str, prefix: str, base: np.ndarray, rng: dict, ind: str) -> list[str]:
     P = prefix.upper()
 
     def jn(k: int, axis) -> str:
         n = f"rh_{P}J{k}"
         lo, hi = rng[n]
-        return f'<joint name="{n}" axis="{_v(axis)}" range="{_fr(lo)} {_fr(hi)}"/>'
+        return f'<joint name="{n}" axis="{sd.ax(axis)}" range="{_fr(lo)} {_fr(hi)}"/>'
 
     s, r = _SEG, _RADIUS
     return [
         f"{ind}<!-- {name} ({P}) -->",
-        f'{ind}<site name="{name}_base" pos="{_v(base)}"/>',
+        f'{ind}<site name="{name}_base" pos="{sd.p(base)}"/>',
         *_chain(ind, [
-            (f'<body name="{prefix}_knuckle" pos="{_v(base)}">', [jn(4, _J4_AXIS[prefix]), _knuckle_geom()]),
+            (f'<body name="{prefix}_knuckle" pos="{sd.p(base)}">', [jn(4, _J4_AXIS[prefix]), _knuckle_geom(sd)]),
             (f'<body name="{prefix}_proximal">',
-             [jn(3, _FLEX), _capsule(_D, s["proximal"], r["proximal"], "link", _MASS["proximal"])]),
-            (f'<body name="{prefix}_middle" pos="{_v(s["proximal"] * _D)}">',
-             [jn(2, _FLEX), _capsule(_D, s["middle"], r["middle"], "link", _MASS["middle"])]),
-            (f'<body name="{prefix}_distal" pos="{_v(s["middle"] * _D)}">', [
+             [jn(3, _FLEX), _capsule(sd, _D, s["proximal"], r["proximal"], "link", _MASS["proximal"])]),
+            (f'<body name="{prefix}_middle" pos="{sd.p(s["proximal"] * _D)}">',
+             [jn(2, _FLEX), _capsule(sd, _D, s["middle"], r["middle"], "link", _MASS["middle"])]),
+            (f'<body name="{prefix}_distal" pos="{sd.p(s["middle"] * _D)}">', [
                 jn(1, _FLEX),
-                _capsule(_D, s["distal"], r["distal"], "tip", _MASS["distal"]),
-                f'<site name="{name}_tip" pos="{_v(s["distal"] * _D)}"/>',
+                _capsule(sd, _D, s["distal"], r["distal"], "tip", _MASS["distal"]),
+                f'<site name="{name}_tip" pos="{sd.p(s["distal"] * _D)}"/>',
             ]),
         ]),
     ]  # fmt: skip
 
 
-def _little_finger(rng: dict) -> list[str]:
+def _little_finger(sd: _Side, rng: dict) -> list[str]:
     lo, hi = rng["rh_LFJ5"]
     half = 0.0095  # metacarpal half width: the palm's strip on the little finger's line, z = -0.0425 .. -0.0235
     box_c = np.array([-0.5 * _LF_META, 0.0, 0.0])
     ind = "      "
     return [
         f"{ind}<!-- little finger (LF): metacarpal LFJ5, then J4..J1 -->",
-        f'{ind}<body name="lf_metacarpal" pos="{_v(_LF_J5)}">',
-        f'{ind}  <joint name="rh_LFJ5" axis="{_v(_LF_J5_AXIS)}" range="{_fr(lo)} {_fr(hi)}"/>',
-        f'{ind}  <geom type="box" pos="{_v(box_c)}" size="{_f(0.5 * _LF_META - 0.003)} {_f(_PALM_HALF_Y)} {_f(half)}" '
+        f'{ind}<body name="lf_metacarpal" pos="{sd.p(_LF_J5)}">',
+        f'{ind}  <joint name="rh_LFJ5" axis="{sd.ax(_LF_J5_AXIS)}" range="{_fr(lo)} {_fr(hi)}"/>',
+        f'{ind}  <geom type="box" pos="{sd.p(box_c)}" '
+        f'size="{_f(0.5 * _LF_META - 0.003)} {_f(_PALM_HALF_Y)} {_f(half)}" '
         f'material="palm" mass="{_f(_MASS["lf_metacarpal"])}"/>',
-        *_finger("pinky", "lf", np.array([-_LF_META, 0.0, 0.0]), rng, ind + "  "),
+        *_finger(sd, "pinky", "lf", np.array([-_LF_META, 0.0, 0.0]), rng, ind + "  "),
         f"{ind}</body>",
     ]
 
 
-def _thumb(rng: dict) -> list[str]:
+def _thumb(sd: _Side, rng: dict) -> list[str]:
     u, b = _TH_U, _TH_B
     flex = np.array([0.0, -1.0, 0.0])  # THJ2, THJ1 at all-zero: positive turns u toward -b (the fingers)
     s = _TH_SEG
 
     def jn(n: str, axis) -> str:
         lo, hi = rng[f"rh_{n}"]
-        return f'<joint name="rh_{n}" axis="{_v(axis)}" range="{_fr(lo)} {_fr(hi)}"/>'
+        return f'<joint name="rh_{n}" axis="{sd.ax(axis)}" range="{_fr(lo)} {_fr(hi)}"/>'
 
     ind = "      "
-    hub = (f'<geom type="cylinder" size="0.0095 0.009" zaxis="{_v(b)}" material="servo" '
+    hub = (f'<geom type="cylinder" size="0.0095 0.009" zaxis="{sd.p(b)}" material="servo" '
            f'mass="{_f(_MASS["th_hub"])}"/>')  # fmt: skip
-    base = (f'<geom type="cylinder" size="0.011 0.01" zaxis="{_v(u)}" pos="{_v(-0.004 * u)}" material="servo" '
+    base = (f'<geom type="cylinder" size="0.011 0.01" zaxis="{sd.p(u)}" pos="{sd.p(-0.004 * u)}" material="servo" '
             f'mass="{_f(_MASS["th_base"])}"/>')  # fmt: skip
     return [
         f"{ind}<!-- thumb (TH) -->",
-        f'{ind}<site name="thumb_base" pos="{_v(_TH_BASE)}"/>',
+        f'{ind}<site name="thumb_base" pos="{sd.p(_TH_BASE)}"/>',
         *_chain(ind, [
-            (f'<body name="th_base" pos="{_v(_TH_BASE)}">', [jn("THJ5", -u), base]),
+            (f'<body name="th_base" pos="{sd.p(_TH_BASE)}">', [jn("THJ5", -u), base]),
             ('<body name="th_proximal">',
-             [jn("THJ4", b), _capsule(u, s["proximal"], 0.0105, "link", _MASS["th_proximal"], start=0.004)]),
-            (f'<body name="th_hub" pos="{_v(s["proximal"] * u)}">', [jn("THJ3", b), hub]),
+             [jn("THJ4", b), _capsule(sd, u, s["proximal"], 0.0105, "link", _MASS["th_proximal"], start=0.004)]),
+            (f'<body name="th_hub" pos="{sd.p(s["proximal"] * u)}">', [jn("THJ3", b), hub]),
             ('<body name="th_middle">',
-             [jn("THJ2", flex), _capsule(u, s["middle"], 0.0095, "link", _MASS["th_middle"])]),
-            (f'<body name="th_distal" pos="{_v(s["middle"] * u)}">', [
+             [jn("THJ2", flex), _capsule(sd, u, s["middle"], 0.0095, "link", _MASS["th_middle"])]),
+            (f'<body name="th_distal" pos="{sd.p(s["middle"] * u)}">', [
                 jn("THJ1", flex),
-                _capsule(u, s["distal"], 0.0088, "tip", _MASS["th_distal"]),
-                f'<site name="thumb_tip" pos="{_v(s["distal"] * u)}"/>',
+                _capsule(sd, u, s["distal"], 0.0088, "tip", _MASS["th_distal"]),
+                f'<site name="thumb_tip" pos="{sd.p(s["distal"] * u)}"/>',
             ]),
         ]),
     ]  # fmt: skip
 
 
-def shadow_xml() -> str:
-    rng = _ranges("shadow_right")
+def shadow_xml(side: str = "right") -> str:
+    """The model of the ``side`` ("right" | "left") hand: the right hand's geometry, mirrored for the left."""
+    sd = _Side(side)
+    rng = _ranges(f"shadow_{side}")
     hy = _PALM_HALF_Y
     z_lf = -0.0235  # the little finger's metacarpal takes the palm's ulnar strip beyond LFJ5
     main_x, main_z = (-0.088, 0.0), (z_lf, _PALM_Z[1])
@@ -181,12 +193,12 @@ def shadow_xml() -> str:
     def box(name: str, xs, zs, mat: str, m: float) -> str:
         c = (0.5 * (xs[0] + xs[1]), 0.0, 0.5 * (zs[0] + zs[1]))
         h = (0.5 * (xs[1] - xs[0]), hy, 0.5 * (zs[1] - zs[0]))
-        return f'      <geom name="{name}" type="box" pos="{_v(c)}" size="{_v(h)}" material="{mat}" mass="{_f(m)}"/>'
+        return f'      <geom name="{name}" type="box" pos="{sd.p(c)}" size="{_v(h)}" material="{mat}" mass="{_f(m)}"/>'
 
     area_main = (main_x[1] - main_x[0]) * (main_z[1] - main_z[0])
     area_heel = (heel_x[1] - heel_x[0]) * (heel_z[1] - heel_z[0])
     m_main = _MASS["palm"] * area_main / (area_main + area_heel)
-    L = _header("shadow_right", SERVO_SHADOW)
+    L = _header(f"shadow_{side}", SERVO_SHADOW)
     L += [
         "  <worldbody>",
         '    <body name="palm">',
@@ -194,21 +206,21 @@ def shadow_xml() -> str:
         box("palm_heel", heel_x, heel_z, "palm", _MASS["palm"] - m_main),
         # the wrist housing (WRJ1 flexion axis across the palm at the origin, WRJ2 34 mm toward the forearm),
         # fixed: the wrist joints are not in the profile and stay at 0
-        '      <geom name="wrist_wrj1" type="cylinder" pos="0.006 0 0" size="0.013 0.03" zaxis="0 0 1" '
-        f'material="servo" mass="{_f(_MASS["wrist"] * 0.5)}"/>',
-        '      <geom name="wrist_wrj2" type="cylinder" pos="0.034 0 0" size="0.014 0.014" zaxis="0 1 0" '
-        f'material="servo" mass="{_f(_MASS["wrist"] * 0.5)}"/>',
-        f'      <site name="palm" pos="{_v((-0.05, 0.0, 0.0))}"/>',
+        f'      <geom name="wrist_wrj1" type="cylinder" pos="{sd.p((0.006, 0.0, 0.0))}" size="0.013 0.03" '
+        f'zaxis="{sd.p((0.0, 0.0, 1.0))}" material="servo" mass="{_f(_MASS["wrist"] * 0.5)}"/>',
+        f'      <geom name="wrist_wrj2" type="cylinder" pos="{sd.p((0.034, 0.0, 0.0))}" size="0.014 0.014" '
+        f'zaxis="{sd.p((0.0, 1.0, 0.0))}" material="servo" mass="{_f(_MASS["wrist"] * 0.5)}"/>',
+        f'      <site name="palm" pos="{sd.p((-0.05, 0.0, 0.0))}"/>',
         '      <site name="wrist" pos="0 0 0"/>',
     ]
     for name, prefix in _FINGERS.items():
         if prefix != "lf":
             base = np.array([_KNUCKLE_X[prefix], 0.0, _FINGER_Z[prefix]])
-            L += _finger(name, prefix, base, rng, "      ")
-    L += _little_finger(rng)
-    L += _thumb(rng)
+            L += _finger(sd, name, prefix, base, rng, "      ")
+    L += _little_finger(sd, rng)
+    L += _thumb(sd, rng)
     L += ["    </body>", "  </worldbody>"]
     return _finish(L, list(rng.items()))
 
 
-SHADOW_MODELS = {"shadow_right.xml": shadow_xml}
+SHADOW_MODELS = {f"shadow_{side}.xml": (lambda side=side: shadow_xml(side)) for side in ("right", "left")}

@@ -25,14 +25,14 @@ UPPER_BODY_HANDS: dict[str, tuple[str | None, str]] = {
     "leap": ("leap_left", "leap_right"),
     "amazinghand": ("amazinghand_left", "amazinghand_right"),
     "gripper": (None, "gripper_sts3215"),  # one gripper profile (right); the left wrist carries a flange
-    "allegro": (None, "allegro_right"),  # the Allegro profile is right-hand only; the left wrist carries a flange
-    "shadow": (None, "shadow_right"),  # the Shadow profile is right-hand only; the left wrist carries a flange
+    "allegro": ("allegro_left", "allegro_right"),
+    "shadow": ("shadow_left", "shadow_right"),
 }
 _MODEL_FILES = {
     "leap_left": "leap_left.xml", "leap_right": "leap_right.xml",
     "amazinghand_left": "amazinghand_left.xml", "amazinghand_right": "amazinghand_right.xml",
-    "gripper_sts3215": "gripper_sts3215.xml", "allegro_right": "allegro_right.xml",
-    "shadow_right": "shadow_right.xml",
+    "gripper_sts3215": "gripper_sts3215.xml", "allegro_left": "allegro_left.xml", "allegro_right": "allegro_right.xml",
+    "shadow_left": "shadow_left.xml", "shadow_right": "shadow_right.xml",
 }  # fmt: skip
 SPINE3_HEIGHT_M = 1.25  # world height of the canonical origin (spine3, mid-chest)
 #: arm servo gains: stiff position servos (N m / rad, N m s / rad), effort cap (N m)
