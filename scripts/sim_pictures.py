@@ -9,8 +9,8 @@
 * ``sim_tracking.png``: commanded against simulated joint angles of the LEAP hand for a 60 Hz command
   stream (a sweep through the shapes above).
 * ``sim_allegro.png``: our Allegro Hand model (``sim/allegro_right.xml``) driven to a flat and a fist human
-  hand through the real pipeline, seen from below the palm, and the upper-body robot with it on the right
-  wrist (``sim/upper_body_allegro.xml``, the left wrist a flange), forearms forward, the right hand pointing.
+  hand through the real pipeline, seen from below the palm, and the upper-body robot with the right and the
+  left Allegro Hand at its wrists (``sim/upper_body_allegro.xml``), forearms forward, both hands pointing.
 * ``sim_shadow.png``: the same for our Shadow Dexterous Hand model (``sim/shadow_right.xml``,
   ``sim/upper_body_shadow.xml``), the flat hand seen from above its back, the fist from below its thumb side.
 
@@ -128,7 +128,7 @@ def hand_model_picture(
     views: tuple[tuple[float, float], tuple[float, float]] = FROM_BELOW,
 ) -> Path:
     """``hand`` (a profile with its own MJCF) flat and fist (free camera at ``views``), and the upper body with it
-    (``upper_body?hand=upper_body_hand``), the right hand pointing."""
+    (``upper_body?hand=upper_body_hand``), every hand at its wrists pointing."""
     from b2h_robot.retarget import HandPipeline
     from b2h_robot.sim.render import SceneRenderer, save_png
     from b2h_robot.sim.upper_body import ArmRetarget
@@ -154,11 +154,12 @@ def hand_model_picture(
         arms[4 + side] = matrix_to_aa(axis_rotation("y", np.array(-sgn * np.radians(80.0))))
     q_arms = ArmRetarget()(arms, np.zeros((2, 3)))
     ub.set_arm_pose(q_arms)
-    ub_pipes = {hand: HandPipeline(hand)}
+    ub_pipes = {h: HandPipeline(h) for h in ub.hands}
     t = 0.0
     for _ in range(90):
         t += ub.dt_s
-        ub.step({hand: ub_pipes[hand].step(_human_hands("point", "point"), t).q_rad}, t_s=t, arms_rad=q_arms)
+        q = {h: p.step(_human_hands("point", "point"), t).q_rad for h, p in ub_pipes.items()}
+        ub.step(q, t_s=t, arms_rad=q_arms)
     r = SceneRenderer(ub, width=size[0], height=size[1], camera="hands", shadows=shadows)
     panels.append(_label(r.render(), f"upper_body?hand={upper_body_hand}: point"))
     r.close()

@@ -17,7 +17,7 @@ from b2h_robot.sim.scene import MujocoScene
 
 SCENES = (
     "leap_right", "leap_left", "amazinghand_right", "amazinghand_left", "gripper_sts3215", "allegro_right",
-    "shadow_right", "two_hands",
+    "allegro_left", "shadow_right", "shadow_left", "two_hands",
 )  # fmt: skip
 
 

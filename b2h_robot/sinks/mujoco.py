@@ -5,11 +5,12 @@
 * ``upper_body`` (with ``hand=leap`` (default), ``amazinghand``, ``gripper``, ``allegro`` or ``shadow``): the
   upper-body robot of ``sim/upper_body_<hand>.xml``.  Its 18 arm joints follow the frame's input arms and
   predicted wrists (:class:`b2h_robot.sim.upper_body.ArmRetarget`, clamped to the joint ranges), its hands
-  follow ``NodeFrame.robot[<profile>]`` (``leap_left`` / ``leap_right``, ..., the gripper, the Allegro and the
-  Shadow hand on the right wrist only);
+  follow ``NodeFrame.robot[<profile>]`` (``leap_left`` / ``leap_right``, ..., ``allegro_left`` /
+  ``allegro_right``, ``shadow_left`` / ``shadow_right``; the gripper on the right wrist only);
 * ``two_hands`` (``sim/scene_two_hands.xml``: both LEAP hands in front of a fixed torso);
 * a hand profile name (``leap_right``, ``amazinghand_left``, ``gripper_sts3215``, ``allegro_right``,
-  ``shadow_right``: the profile's ``sim.mjcf`` in ``sim/``; with ``menagerie=1`` its Menagerie model).
+  ``allegro_left``, ``shadow_right``, ``shadow_left``: the profile's ``sim.mjcf`` in ``sim/``; with
+  ``menagerie=1`` its Menagerie model).
 
 :attr:`MujocoSink.hands` lists every profile the sink consumes; :attr:`MujocoSink.hand` is that profile for a
 one-hand sink and None otherwise (the node builds one retargeting pipeline, safety stage included, per name
