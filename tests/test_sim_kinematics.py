@@ -109,6 +109,37 @@ def test_left_model_is_the_mirror_image_of_the_right(base):
             np.testing.assert_allclose(a[1:], MIRROR * b[1:], atol=1e-9, err_msg=kind)
 
 
+@pytest.mark.parametrize("base", ["leap", "amazinghand", "allegro", "shadow"])
+def test_the_mirrored_human_hand_drives_the_left_hand_to_the_mirrored_pose(base):
+    """A left human hand that is the mirror image of a right one (``skeleton.hand.mirror_aa``, as the model's
+    two hands relate) drives the left robot hand, through its profile's retargeting, to the mirror image of the
+    right robot hand's pose: named shapes and random finger poses, every fingertip and finger base."""
+    from b2h_robot.retarget import HandPipeline
+    from b2h_robot.skeleton.anatomy import compose_hand, named_shape
+    from b2h_robot.skeleton.hand import hand_keypoints, mirror_aa
+
+    names = (f"{base}_left", f"{base}_right")
+    pipes = [HandPipeline(n) for n in names]
+    scenes = [MujocoScene.for_hand(n) for n in names]
+    prof = pipes[0].profile
+    rng = np.random.default_rng(11)
+    rights = [named_shape(s, 1) for s in ("relaxed", "point", "fist")]
+    rights += [compose_hand(1, rng.uniform(-0.1, 1.4, (5, 3)), rng.uniform(-0.3, 0.3, 5)) for _ in range(2)]
+    for right in rights:
+        left = mirror_aa(right)
+        kp = hand_keypoints(np.stack([left, right]))
+        np.testing.assert_allclose(kp[0], MIRROR * kp[1], atol=1e-12)  # the human hands are mirror images
+        for sc, pipe, n, hand in zip(scenes, pipes, names, (left, right), strict=True):
+            sc.reset({n: pipe.profile.clamp(pipe.retarget(hand))})
+        for site in (*prof.sim.tip_sites, *prof.sim.base_sites):
+            np.testing.assert_allclose(
+                scenes[0].site_in_hand_frame(names[0], site),
+                MIRROR * scenes[1].site_in_hand_frame(names[1], site),
+                atol=1e-6,
+                err_msg=site,
+            )
+
+
 def test_two_hand_scene_is_mirror_symmetric_in_the_world():
     sc = MujocoScene.two_hands()
     prof = sc.hand("leap_left").profile
