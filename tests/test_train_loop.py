@@ -94,6 +94,12 @@ def test_init_starts_a_new_run_from_weights_with_this_datas_statistics(tmp_path)
     wrong = Trainer(tiny_cfg(generator=GeneratorConfig(size=8, dropout=0.0)), split_b, tmp_path / "c")
     with pytest.raises(ValueError, match="--init.*generator config"):
         wrong.init_from(tmp_path / "a" / "best.pt")
+    # dropout has no weights: another rate fine-tunes the same weights
+    other_rate = Trainer(tiny_cfg(generator=GeneratorConfig(size=16, dropout=0.3)), split_b, tmp_path / "d")
+    other_rate.init_from(tmp_path / "a" / "best.pt")
+    for k, v in a.gen.state_dict().items():
+        torch.testing.assert_close(v, other_rate.gen.state_dict()[k], rtol=0, atol=0, msg=k)
+    assert other_rate.gen.config.dropout == 0.3
 
 
 def teacher_targets(teacher: Trainer, student: Trainer, xs: np.ndarray) -> np.ndarray:

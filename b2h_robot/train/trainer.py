@@ -416,10 +416,13 @@ class Trainer:
         training time, so exported metadata says where the weights came from.
         """
         ck = load_checkpoint(path)
-        if ck["config"]["generator"] != self.cfg.generator.to_dict():
+        # dropout has no weights: a fine-tuning run may train with another rate; everything else must match
+        theirs = {k: v for k, v in ck["config"]["generator"].items() if k != "dropout"}
+        ours = {k: v for k, v in self.cfg.generator.to_dict().items() if k != "dropout"}
+        if theirs != ours:
             raise ValueError(
                 f"--init {path}: generator config {ck['config']['generator']} != this run's "
-                f"{self.cfg.generator.to_dict()} (pass the same --size/--dropout)"
+                f"{self.cfg.generator.to_dict()} (pass the same --size/--upsample; only --dropout may differ)"
             )
         self.gen.load_state_dict(ck["generator"])
         self.disc.load_state_dict(ck["discriminator"])
