@@ -12,7 +12,7 @@ from b2h_robot.evaluate.dataset import NamedClip, collect_clips, make_windows, s
 from b2h_robot.formats.clip import Clip, save_clip  # noqa: E402
 from b2h_robot.model import HandGenerator  # noqa: E402
 from b2h_robot.train.nets import GeneratorConfig  # noqa: E402
-from b2h_robot.train.trainer import TrainConfig, Trainer  # noqa: E402
+from b2h_robot.train.trainer import TrainConfig, Trainer, motion_gap  # noqa: E402
 
 
 def learnable_clip(seed: int, n: int = 256, speaker: str = "a") -> Clip:
@@ -174,6 +174,33 @@ def test_teacher_window_distils_the_teacher_on_short_windows_as_well(tmp_path):
     assert got == pytest.approx(want_tail, rel=1e-5)
     with pytest.raises(ValueError, match="teacher_tail=40.*1 to teacher_window"):
         tiny_cfg(teacher=ck, teacher_window=32, teacher_tail=40)
+
+
+def test_motion_gap_measures_how_much_not_where_and_the_speed_term_trains(tmp_path):
+    rng = np.random.default_rng(0)
+    y = torch.from_numpy(rng.standard_normal((4, 6, 20)).astype(np.float32)).cumsum(-1)
+    assert motion_gap(y + 3.0, y).item() == pytest.approx(0.0, abs=1e-6)  # an offset does not move
+    assert motion_gap(y.flip(-1), y).item() == pytest.approx(0.0, abs=1e-6)  # the same motion backwards: no gap
+    calm = 0.5 * y
+    gap = motion_gap(calm, y)
+    moved = (y[:, :, 1:] - y[:, :, :-1]).abs().mean(dim=(0, 2))
+    assert gap.item() == pytest.approx(0.5 * moved.mean().item(), rel=1e-5)  # half the motion: half the gap
+    calm.requires_grad_(True)
+    motion_gap(calm, y).backward()
+    stepped = calm.detach() - 0.5 * calm.grad / calm.grad.abs().max()
+    assert motion_gap(stepped, y).item() < gap.item()  # its gradient makes a calm output move more
+    # in training: logged, and part of the loss (a run with the term ends with other weights)
+    tr = Trainer(tiny_cfg(epochs=1, speed_weight=2.0), tiny_split(), tmp_path / "a")
+    ref = Trainer(tiny_cfg(epochs=1), tiny_split(), tmp_path / "b")
+    x, yy = (torch.from_numpy(a[:8]) for a in (tr.train_x, tr.train_y))
+    logs = tr.generator_step(x, yy, adversarial=False)
+    assert logs["speed_gap"] > 0
+    ref.generator_step(x, yy, adversarial=False)
+    assert any((p - q).abs().max() > 0 for p, q in zip(tr.gen.parameters(), ref.gen.parameters(), strict=True))
+    for bad in (-1.0, float("nan")):
+        with pytest.raises(ValueError, match="speed_weight=.*finite number >= 0"):
+            tiny_cfg(speed_weight=bad)
+    assert TrainConfig.from_dict({k: v for k, v in ref.cfg.to_dict().items() if k != "speed_weight"}).speed_weight == 0
 
 
 def test_split_keeps_clips_whole_and_holds_out_speakers():

@@ -38,6 +38,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="decoder/UNet upsampling: linear interpolation (default) or the paper's transposed conv")
     p.add_argument("--vel-weight", type=float, default=0.0,
                    help="weight of an L1 term on the hands' frame-to-frame deltas (default 0 = off)")
+    p.add_argument("--speed-weight", type=float, default=0.0,
+                   help="weight of an L1 term between how much the output and the target move (per channel, the "
+                        "batch's mean absolute frame-to-frame change; default 0 = off)")
     p.add_argument("--mirror", action="store_true",
                    help="add the left-right mirror image of every training clip (doubles the training windows)")
     p.add_argument("--teacher", type=Path, default=None, metavar="CKPT",
@@ -111,6 +114,7 @@ def config_from_args(args: argparse.Namespace):
     return TrainConfig(
         arm_input=rep,
         vel_weight=getattr(args, "vel_weight", 0.0),
+        speed_weight=getattr(args, "speed_weight", 0.0),
         mirror=bool(getattr(args, "mirror", False)),
         teacher=None if getattr(args, "teacher", None) is None else str(args.teacher),
         teacher_window=int(getattr(args, "teacher_window", 0) or 0),

@@ -62,6 +62,9 @@ class TrainConfig:
     arm_input: str = arm_input_mod.DEFAULT
     # weight of an L1 term on the temporal deltas (velocity) of the standardised hands (0 = off)
     vel_weight: float = 0.0
+    # weight of an L1 term between the output's and the target's motion: per channel, the batch's mean absolute
+    # frame-to-frame change (a moment, not a frame-by-frame match; also on the short windows' tail, 0 = off)
+    speed_weight: float = 0.0
     # add the left-right mirror image of every training clip (skeleton.body.mirror_arms / hand.mirror_hands)
     mirror: bool = False
     # knowledge distillation: a checkpoint (.pt) whose outputs on the training windows are the training
@@ -79,6 +82,10 @@ class TrainConfig:
     generator: GeneratorConfig = field(default_factory=GeneratorConfig)
 
     def __post_init__(self) -> None:
+        for name in ("vel_weight", "speed_weight"):
+            w = getattr(self, name)
+            if not (isinstance(w, int | float) and np.isfinite(w) and w >= 0):
+                raise ValueError(f"{name}={w!r}: expected a finite number >= 0 (0 = off)")
         if self.teacher_window:
             if self.teacher is None:
                 raise ValueError(f"teacher_window={self.teacher_window}: short-window distillation needs a teacher")
@@ -108,6 +115,7 @@ class TrainConfig:
         d.setdefault("arm_input", arm_input_mod.LEGACY)
         d.setdefault("teacher_window", 0)
         d.setdefault("teacher_tail", 0)
+        d.setdefault("speed_weight", 0.0)
         d["generator"] = GeneratorConfig.from_dict(d["generator"])
         return cls(**d)
 
@@ -239,11 +247,19 @@ class Trainer:
         l1 = nn.functional.l1_loss(out, y)
         loss = l1
         logs = {"l1": l1.item()}
+        short_out = None
         if short is not None:
             tail = self.cfg.teacher_tail or short[1].shape[-1]
-            l1_short = nn.functional.l1_loss(self.gen(short[0])[..., -tail:], short[1][..., -tail:])
+            short_out, short_y = self.gen(short[0])[..., -tail:], short[1][..., -tail:]
+            l1_short = nn.functional.l1_loss(short_out, short_y)
             loss = loss + l1_short
             logs["l1_short"] = l1_short.item()
+        if self.cfg.speed_weight > 0:
+            speed = motion_gap(out, y)
+            if short_out is not None and short_out.shape[-1] > 1:
+                speed = speed + motion_gap(short_out, short_y)
+            loss = loss + self.cfg.speed_weight * speed
+            logs["speed_gap"] = speed.item()
         if self.cfg.vel_weight > 0:
             vel = nn.functional.l1_loss(temporal_deltas(out), temporal_deltas(y))
             loss = loss + self.cfg.vel_weight * vel
@@ -452,6 +468,15 @@ def mirrored(nc: NamedClip) -> NamedClip:
     hands = None if c.hands is None else mirror_hands(c.hands)
     clip = Clip(fps=c.fps, arms=mirror_arms(c.arms), hands=hands, meta=dict(c.meta, mirrored=True), extra=dict(c.extra))
     return NamedClip(name=nc.name + "#mirrored", group=nc.group, clip=clip)
+
+
+def motion_gap(out: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """L1 between the per-channel mean absolute frame-to-frame change of ``out`` and of ``target`` (both
+    ``(B, C, T)``, the mean over the batch and time): how much less (or more) the output moves, not where."""
+    def moved(x: torch.Tensor) -> torch.Tensor:
+        return temporal_deltas(x).abs().mean(dim=(0, 2))
+
+    return nn.functional.l1_loss(moved(out), moved(target))
 
 
 def load_teacher(path: str | Path, arm_input: str, in_dim: int) -> StandardisedGenerator:
