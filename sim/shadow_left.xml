@@ -28,16 +28,16 @@
       <!-- index (FF) -->
       <site name="index_base" pos="0.095 0 0.033"/>
       <body name="ff_knuckle" pos="0.095 0 0.033">
-        <joint name="rh_FFJ4" axis="0 1 0" range="-0.349066 0.349066"/>
+        <joint name="lh_FFJ4" axis="0 1 0" range="-0.349066 0.349066"/>
         <geom type="cylinder" size="0.0095 0.0095" zaxis="0 0 1" material="servo" mass="0.01"/>
         <body name="ff_proximal">
-          <joint name="rh_FFJ3" axis="0 0 -1" range="-0.261799 1.5708"/>
+          <joint name="lh_FFJ3" axis="0 0 -1" range="-0.261799 1.5708"/>
           <geom type="capsule" fromto="0.0095 0 0 0.0355 0 0" size="0.0095" material="link" mass="0.03"/>
           <body name="ff_middle" pos="0.045 0 0">
-            <joint name="rh_FFJ2" axis="0 0 -1" range="0 1.5708"/>
+            <joint name="lh_FFJ2" axis="0 0 -1" range="0 1.5708"/>
             <geom type="capsule" fromto="0.0088 0 0 0.0162 0 0" size="0.0088" material="link" mass="0.017"/>
             <body name="ff_distal" pos="0.025 0 0">
-              <joint name="rh_FFJ1" axis="0 0 -1" range="0 1.5708"/>
+              <joint name="lh_FFJ1" axis="0 0 -1" range="0 1.5708"/>
               <geom type="capsule" fromto="0.0082 0 0 0.0178 0 0" size="0.0082" material="tip" mass="0.013"/>
               <site name="index_tip" pos="0.026 0 0"/>
             </body>
@@ -47,16 +47,16 @@
       <!-- middle (MF) -->
       <site name="middle_base" pos="0.099 0 0.011"/>
       <body name="mf_knuckle" pos="0.099 0 0.011">
-        <joint name="rh_MFJ4" axis="0 1 0" range="-0.349066 0.349066"/>
+        <joint name="lh_MFJ4" axis="0 1 0" range="-0.349066 0.349066"/>
         <geom type="cylinder" size="0.0095 0.0095" zaxis="0 0 1" material="servo" mass="0.01"/>
         <body name="mf_proximal">
-          <joint name="rh_MFJ3" axis="0 0 -1" range="-0.261799 1.5708"/>
+          <joint name="lh_MFJ3" axis="0 0 -1" range="-0.261799 1.5708"/>
           <geom type="capsule" fromto="0.0095 0 0 0.0355 0 0" size="0.0095" material="link" mass="0.03"/>
           <body name="mf_middle" pos="0.045 0 0">
-            <joint name="rh_MFJ2" axis="0 0 -1" range="0 1.5708"/>
+            <joint name="lh_MFJ2" axis="0 0 -1" range="0 1.5708"/>
             <geom type="capsule" fromto="0.0088 0 0 0.0162 0 0" size="0.0088" material="link" mass="0.017"/>
             <body name="mf_distal" pos="0.025 0 0">
-              <joint name="rh_MFJ1" axis="0 0 -1" range="0 1.5708"/>
+              <joint name="lh_MFJ1" axis="0 0 -1" range="0 1.5708"/>
               <geom type="capsule" fromto="0.0082 0 0 0.0178 0 0" size="0.0082" material="tip" mass="0.013"/>
               <site name="middle_tip" pos="0.026 0 0"/>
             </body>
@@ -66,16 +66,16 @@
       <!-- ring (RF) -->
       <site name="ring_base" pos="0.095 0 -0.011"/>
       <body name="rf_knuckle" pos="0.095 0 -0.011">
-        <joint name="rh_RFJ4" axis="0 -1 0" range="-0.349066 0.349066"/>
+        <joint name="lh_RFJ4" axis="0 -1 0" range="-0.349066 0.349066"/>
         <geom type="cylinder" size="0.0095 0.0095" zaxis="0 0 1" material="servo" mass="0.01"/>
         <body name="rf_proximal">
-          <joint name="rh_RFJ3" axis="0 0 -1" range="-0.261799 1.5708"/>
+          <joint name="lh_RFJ3" axis="0 0 -1" range="-0.261799 1.5708"/>
           <geom type="capsule" fromto="0.0095 0 0 0.0355 0 0" size="0.0095" material="link" mass="0.03"/>
           <body name="rf_middle" pos="0.045 0 0">
-            <joint name="rh_RFJ2" axis="0 0 -1" range="0 1.5708"/>
+            <joint name="lh_RFJ2" axis="0 0 -1" range="0 1.5708"/>
             <geom type="capsule" fromto="0.0088 0 0 0.0162 0 0" size="0.0088" material="link" mass="0.017"/>
             <body name="rf_distal" pos="0.025 0 0">
-              <joint name="rh_RFJ1" axis="0 0 -1" range="0 1.5708"/>
+              <joint name="lh_RFJ1" axis="0 0 -1" range="0 1.5708"/>
               <geom type="capsule" fromto="0.0082 0 0 0.0178 0 0" size="0.0082" material="tip" mass="0.013"/>
               <site name="ring_tip" pos="0.026 0 0"/>
             </body>
@@ -84,21 +84,21 @@
       </body>
       <!-- little finger (LF): metacarpal LFJ5, then J4..J1 -->
       <body name="lf_metacarpal" pos="0.0207 0 -0.033">
-        <joint name="rh_LFJ5" axis="-0.81915 0 -0.57358" range="0 0.785398"/>
+        <joint name="lh_LFJ5" axis="-0.81915 0 -0.57358" range="0 0.785398"/>
         <geom type="box" pos="0.0329 0 0" size="0.0299 0.011 0.0095" material="palm" mass="0.03"/>
         <!-- pinky (LF) -->
         <site name="pinky_base" pos="0.0658 0 0"/>
         <body name="lf_knuckle" pos="0.0658 0 0">
-          <joint name="rh_LFJ4" axis="0 -1 0" range="-0.349066 0.349066"/>
+          <joint name="lh_LFJ4" axis="0 -1 0" range="-0.349066 0.349066"/>
           <geom type="cylinder" size="0.0095 0.0095" zaxis="0 0 1" material="servo" mass="0.01"/>
           <body name="lf_proximal">
-            <joint name="rh_LFJ3" axis="0 0 -1" range="-0.261799 1.5708"/>
+            <joint name="lh_LFJ3" axis="0 0 -1" range="-0.261799 1.5708"/>
             <geom type="capsule" fromto="0.0095 0 0 0.0355 0 0" size="0.0095" material="link" mass="0.03"/>
             <body name="lf_middle" pos="0.045 0 0">
-              <joint name="rh_LFJ2" axis="0 0 -1" range="0 1.5708"/>
+              <joint name="lh_LFJ2" axis="0 0 -1" range="0 1.5708"/>
               <geom type="capsule" fromto="0.0088 0 0 0.0162 0 0" size="0.0088" material="link" mass="0.017"/>
               <body name="lf_distal" pos="0.025 0 0">
-                <joint name="rh_LFJ1" axis="0 0 -1" range="0 1.5708"/>
+                <joint name="lh_LFJ1" axis="0 0 -1" range="0 1.5708"/>
                 <geom type="capsule" fromto="0.0082 0 0 0.0178 0 0" size="0.0082" material="tip" mass="0.013"/>
                 <site name="pinky_tip" pos="0.026 0 0"/>
               </body>
@@ -109,19 +109,19 @@
       <!-- thumb (TH) -->
       <site name="thumb_base" pos="0.029 -0.0085 0.034"/>
       <body name="th_base" pos="0.029 -0.0085 0.034">
-        <joint name="rh_THJ5" axis="0.70711 0 0.70711" range="-1.0472 1.0472"/>
+        <joint name="lh_THJ5" axis="0.70711 0 0.70711" range="-1.0472 1.0472"/>
         <geom type="cylinder" size="0.011 0.01" zaxis="0.70711 0 0.70711" pos="-0.00283 0 -0.00283" material="servo" mass="0.01"/>
         <body name="th_proximal">
-          <joint name="rh_THJ4" axis="0.70711 0 -0.70711" range="0 1.22173"/>
+          <joint name="lh_THJ4" axis="0.70711 0 -0.70711" range="0 1.22173"/>
           <geom type="capsule" fromto="0.01025 0 0.01025 0.01945 0 0.01945" size="0.0105" material="link" mass="0.04"/>
           <body name="th_hub" pos="0.02687 0 0.02687">
-            <joint name="rh_THJ3" axis="0.70711 0 -0.70711" range="-0.20944 0.20944"/>
+            <joint name="lh_THJ3" axis="0.70711 0 -0.70711" range="-0.20944 0.20944"/>
             <geom type="cylinder" size="0.0095 0.009" zaxis="-0.70711 0 0.70711" material="servo" mass="0.005"/>
             <body name="th_middle">
-              <joint name="rh_THJ2" axis="0 1 0" range="-0.698132 0.698132"/>
+              <joint name="lh_THJ2" axis="0 1 0" range="-0.698132 0.698132"/>
               <geom type="capsule" fromto="0.00672 0 0.00672 0.01591 0 0.01591" size="0.0095" material="link" mass="0.02"/>
               <body name="th_distal" pos="0.02263 0 0.02263">
-                <joint name="rh_THJ1" axis="0 1 0" range="-0.261799 1.5708"/>
+                <joint name="lh_THJ1" axis="0 1 0" range="-0.261799 1.5708"/>
                 <geom type="capsule" fromto="0.00622 0 0.00622 0.01322 0 0.01322" size="0.0088" material="tip" mass="0.015"/>
                 <site name="thumb_tip" pos="0.01945 0 0.01945"/>
               </body>
@@ -132,51 +132,51 @@
     </body>
   </worldbody>
   <actuator>
-    <position name="rh_FFJ4" joint="rh_FFJ4" ctrlrange="-0.349066 0.349066"/>
-    <position name="rh_FFJ3" joint="rh_FFJ3" ctrlrange="-0.261799 1.5708"/>
-    <position name="rh_FFJ2" joint="rh_FFJ2" ctrlrange="0 1.5708"/>
-    <position name="rh_FFJ1" joint="rh_FFJ1" ctrlrange="0 1.5708"/>
-    <position name="rh_MFJ4" joint="rh_MFJ4" ctrlrange="-0.349066 0.349066"/>
-    <position name="rh_MFJ3" joint="rh_MFJ3" ctrlrange="-0.261799 1.5708"/>
-    <position name="rh_MFJ2" joint="rh_MFJ2" ctrlrange="0 1.5708"/>
-    <position name="rh_MFJ1" joint="rh_MFJ1" ctrlrange="0 1.5708"/>
-    <position name="rh_RFJ4" joint="rh_RFJ4" ctrlrange="-0.349066 0.349066"/>
-    <position name="rh_RFJ3" joint="rh_RFJ3" ctrlrange="-0.261799 1.5708"/>
-    <position name="rh_RFJ2" joint="rh_RFJ2" ctrlrange="0 1.5708"/>
-    <position name="rh_RFJ1" joint="rh_RFJ1" ctrlrange="0 1.5708"/>
-    <position name="rh_LFJ5" joint="rh_LFJ5" ctrlrange="0 0.785398"/>
-    <position name="rh_LFJ4" joint="rh_LFJ4" ctrlrange="-0.349066 0.349066"/>
-    <position name="rh_LFJ3" joint="rh_LFJ3" ctrlrange="-0.261799 1.5708"/>
-    <position name="rh_LFJ2" joint="rh_LFJ2" ctrlrange="0 1.5708"/>
-    <position name="rh_LFJ1" joint="rh_LFJ1" ctrlrange="0 1.5708"/>
-    <position name="rh_THJ5" joint="rh_THJ5" ctrlrange="-1.0472 1.0472"/>
-    <position name="rh_THJ4" joint="rh_THJ4" ctrlrange="0 1.22173"/>
-    <position name="rh_THJ3" joint="rh_THJ3" ctrlrange="-0.20944 0.20944"/>
-    <position name="rh_THJ2" joint="rh_THJ2" ctrlrange="-0.698132 0.698132"/>
-    <position name="rh_THJ1" joint="rh_THJ1" ctrlrange="-0.261799 1.5708"/>
+    <position name="lh_FFJ4" joint="lh_FFJ4" ctrlrange="-0.349066 0.349066"/>
+    <position name="lh_FFJ3" joint="lh_FFJ3" ctrlrange="-0.261799 1.5708"/>
+    <position name="lh_FFJ2" joint="lh_FFJ2" ctrlrange="0 1.5708"/>
+    <position name="lh_FFJ1" joint="lh_FFJ1" ctrlrange="0 1.5708"/>
+    <position name="lh_MFJ4" joint="lh_MFJ4" ctrlrange="-0.349066 0.349066"/>
+    <position name="lh_MFJ3" joint="lh_MFJ3" ctrlrange="-0.261799 1.5708"/>
+    <position name="lh_MFJ2" joint="lh_MFJ2" ctrlrange="0 1.5708"/>
+    <position name="lh_MFJ1" joint="lh_MFJ1" ctrlrange="0 1.5708"/>
+    <position name="lh_RFJ4" joint="lh_RFJ4" ctrlrange="-0.349066 0.349066"/>
+    <position name="lh_RFJ3" joint="lh_RFJ3" ctrlrange="-0.261799 1.5708"/>
+    <position name="lh_RFJ2" joint="lh_RFJ2" ctrlrange="0 1.5708"/>
+    <position name="lh_RFJ1" joint="lh_RFJ1" ctrlrange="0 1.5708"/>
+    <position name="lh_LFJ5" joint="lh_LFJ5" ctrlrange="0 0.785398"/>
+    <position name="lh_LFJ4" joint="lh_LFJ4" ctrlrange="-0.349066 0.349066"/>
+    <position name="lh_LFJ3" joint="lh_LFJ3" ctrlrange="-0.261799 1.5708"/>
+    <position name="lh_LFJ2" joint="lh_LFJ2" ctrlrange="0 1.5708"/>
+    <position name="lh_LFJ1" joint="lh_LFJ1" ctrlrange="0 1.5708"/>
+    <position name="lh_THJ5" joint="lh_THJ5" ctrlrange="-1.0472 1.0472"/>
+    <position name="lh_THJ4" joint="lh_THJ4" ctrlrange="0 1.22173"/>
+    <position name="lh_THJ3" joint="lh_THJ3" ctrlrange="-0.20944 0.20944"/>
+    <position name="lh_THJ2" joint="lh_THJ2" ctrlrange="-0.698132 0.698132"/>
+    <position name="lh_THJ1" joint="lh_THJ1" ctrlrange="-0.261799 1.5708"/>
   </actuator>
   <sensor>
-    <jointpos name="rh_FFJ4_pos" joint="rh_FFJ4"/>
-    <jointpos name="rh_FFJ3_pos" joint="rh_FFJ3"/>
-    <jointpos name="rh_FFJ2_pos" joint="rh_FFJ2"/>
-    <jointpos name="rh_FFJ1_pos" joint="rh_FFJ1"/>
-    <jointpos name="rh_MFJ4_pos" joint="rh_MFJ4"/>
-    <jointpos name="rh_MFJ3_pos" joint="rh_MFJ3"/>
-    <jointpos name="rh_MFJ2_pos" joint="rh_MFJ2"/>
-    <jointpos name="rh_MFJ1_pos" joint="rh_MFJ1"/>
-    <jointpos name="rh_RFJ4_pos" joint="rh_RFJ4"/>
-    <jointpos name="rh_RFJ3_pos" joint="rh_RFJ3"/>
-    <jointpos name="rh_RFJ2_pos" joint="rh_RFJ2"/>
-    <jointpos name="rh_RFJ1_pos" joint="rh_RFJ1"/>
-    <jointpos name="rh_LFJ5_pos" joint="rh_LFJ5"/>
-    <jointpos name="rh_LFJ4_pos" joint="rh_LFJ4"/>
-    <jointpos name="rh_LFJ3_pos" joint="rh_LFJ3"/>
-    <jointpos name="rh_LFJ2_pos" joint="rh_LFJ2"/>
-    <jointpos name="rh_LFJ1_pos" joint="rh_LFJ1"/>
-    <jointpos name="rh_THJ5_pos" joint="rh_THJ5"/>
-    <jointpos name="rh_THJ4_pos" joint="rh_THJ4"/>
-    <jointpos name="rh_THJ3_pos" joint="rh_THJ3"/>
-    <jointpos name="rh_THJ2_pos" joint="rh_THJ2"/>
-    <jointpos name="rh_THJ1_pos" joint="rh_THJ1"/>
+    <jointpos name="lh_FFJ4_pos" joint="lh_FFJ4"/>
+    <jointpos name="lh_FFJ3_pos" joint="lh_FFJ3"/>
+    <jointpos name="lh_FFJ2_pos" joint="lh_FFJ2"/>
+    <jointpos name="lh_FFJ1_pos" joint="lh_FFJ1"/>
+    <jointpos name="lh_MFJ4_pos" joint="lh_MFJ4"/>
+    <jointpos name="lh_MFJ3_pos" joint="lh_MFJ3"/>
+    <jointpos name="lh_MFJ2_pos" joint="lh_MFJ2"/>
+    <jointpos name="lh_MFJ1_pos" joint="lh_MFJ1"/>
+    <jointpos name="lh_RFJ4_pos" joint="lh_RFJ4"/>
+    <jointpos name="lh_RFJ3_pos" joint="lh_RFJ3"/>
+    <jointpos name="lh_RFJ2_pos" joint="lh_RFJ2"/>
+    <jointpos name="lh_RFJ1_pos" joint="lh_RFJ1"/>
+    <jointpos name="lh_LFJ5_pos" joint="lh_LFJ5"/>
+    <jointpos name="lh_LFJ4_pos" joint="lh_LFJ4"/>
+    <jointpos name="lh_LFJ3_pos" joint="lh_LFJ3"/>
+    <jointpos name="lh_LFJ2_pos" joint="lh_LFJ2"/>
+    <jointpos name="lh_LFJ1_pos" joint="lh_LFJ1"/>
+    <jointpos name="lh_THJ5_pos" joint="lh_THJ5"/>
+    <jointpos name="lh_THJ4_pos" joint="lh_THJ4"/>
+    <jointpos name="lh_THJ3_pos" joint="lh_THJ3"/>
+    <jointpos name="lh_THJ2_pos" joint="lh_THJ2"/>
+    <jointpos name="lh_THJ1_pos" joint="lh_THJ1"/>
   </sensor>
 </mujoco>

@@ -86,12 +86,13 @@ def test_a_profile_name_resolves_its_own_mjcf_in_sim():
         if name.startswith("shadow_"):
             prof = load_hand_profile(name)
             q = prof.rest_rad.copy()
-            q[prof.joint_index("rh_MFJ3")] = 1.0
+            mfj3 = prof.joint_index(("rh_" if name.endswith("right") else "lh_") + "MFJ3")  # the vendor's names
+            q[mfj3] = 1.0
             for k in range(60):
                 cmd = RobotCommand(hand=name, joint_names=prof.joint_names, q_rad=q, t_s=k / 60)
                 s.write(NodeFrame(seq=k, t_s=k / 60, arms_aa=np.zeros((6, 3)), hands_aa=np.zeros((2, 16, 3)),
                                   robot={name: cmd}, status="ok"))  # fmt: skip
-            mf = s.scene.joint_positions(name)[prof.joint_index("rh_MFJ3")]
+            mf = s.scene.joint_positions(name)[mfj3]
             assert mf == pytest.approx(1.0, abs=0.03)
         s.close()
 

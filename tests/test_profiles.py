@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -112,8 +113,9 @@ def test_gripper_and_sim_only_profiles():
     g = load_hand_profile("gripper_sts3215")
     assert g.joint_names == ("grip",) and g.lower_rad[0] == 0.0
     assert g.bus.protocol == "feetech-sts" and g.actuators[0].ticks_per_turn == 4096
-    sim_only = [(f"{hand}_{side}", first) for hand, first in (("shadow", "rh_FFJ4"), ("allegro", "ffj0"))
-                for side in ("right", "left")]  # fmt: skip
+    # Shadow's joints carry the vendor's side prefix (rh_ / lh_), as its driver and the Menagerie name them
+    sim_only = [("shadow_right", "rh_FFJ4"), ("shadow_left", "lh_FFJ4"), ("allegro_right", "ffj0"),
+                ("allegro_left", "ffj0")]  # fmt: skip
     for name, first in sim_only:
         p = load_hand_profile(name)
         assert p.sim_only and p.bus.protocol == "none" and not p.actuators
@@ -126,9 +128,15 @@ def test_gripper_and_sim_only_profiles():
 @pytest.mark.parametrize("base", ["leap", "amazinghand", "allegro", "shadow"])
 def test_left_and_right_profiles_mirror(base):
     """A left profile is its right one with another side and model: the same joints (names, order, limits, rest,
-    caps), safety margin and retargeting settings (maps term for term); the mirrored model does the mirroring."""
+    caps), safety margin and retargeting settings (maps term for term); the mirrored model does the mirroring.
+    Shadow's joint names carry the vendor's side prefix (``rh_`` -> ``lh_``), the only difference in its maps."""
     r, left = load_hand_profile(f"{base}_right"), load_hand_profile(f"{base}_left")
     assert (r.side, left.side) == ("right", "left") and (r.side_index, left.side_index) == (1, 0)
+    if base == "shadow":
+        assert all(n.startswith("rh_") for n in r.joint_names) and all(n.startswith("lh_") for n in left.joint_names)
+        maps = tuple(dataclasses.replace(m, joint="lh_" + m.joint[3:]) for m in r.retarget.joint_map)
+        r = dataclasses.replace(r, joint_names=tuple("lh_" + n[3:] for n in r.joint_names),
+                                retarget=dataclasses.replace(r.retarget, joint_map=maps))  # fmt: skip
     assert r.joint_names == left.joint_names
     for field_ in ("lower_rad", "upper_rad", "rest_rad", "velocity_cap_rad_s"):
         np.testing.assert_array_equal(getattr(r, field_), getattr(left, field_), err_msg=field_)

@@ -298,12 +298,13 @@ SH_FINGERS = {"FF": "index", "MF": "middle", "RF": "ring", "LF": "pinky"}
 
 def _sh_tip(sc, site, **joints):
     """``site`` (right hand's frame, see ``_site_r``) with the profile's rest pose and ``joints`` (names without
-    ``rh_``) set."""
+    the side's ``rh_`` / ``lh_``) set."""
     (hand,) = sc.hands
     prof = sc.hand(hand).profile
     q = prof.rest_rad.copy()
+    jp = "rh_" if prof.side == "right" else "lh_"
     for j, v in joints.items():
-        q[prof.joint_index(f"rh_{j}")] = v
+        q[prof.joint_index(f"{jp}{j}")] = v
     assert np.all(q >= prof.lower_rad) and np.all(q <= prof.upper_rad), joints
     return _tip_r(sc, hand, q, site)
 

@@ -205,29 +205,26 @@ def test_shadow_loads_our_mjcf_by_default_and_a_menagerie_model_with_menagerie_1
         MujocoScene.for_hand("shadow_right", menagerie=True, menagerie_root=root)
 
 
-def test_shadow_left_menagerie_model_binds_through_its_lh_joint_names(tmp_path, monkeypatch):
-    """The Menagerie's left Shadow Hand names its joints ``lh_*``, where the profile keeps the right hand's ``rh_*``
-    (as every left profile keeps the right one's names): with menagerie=1 the prefix map binds them.
-
-    The stand-in Menagerie model is our sim/shadow_left.xml with every ``rh_`` name turned into ``lh_``.
-    """
+def test_shadow_left_menagerie_model_binds_through_its_lh_joint_names(tmp_path):
+    """The left Shadow Hand's joints are ``lh_*`` in the profile, as in the vendor's driver and the Menagerie's
+    ``left_hand.xml``: with menagerie=1 they bind by name; a left model with the right hand's ``rh_*`` names is
+    refused with the missing name.  The stand-in Menagerie model is our sim/shadow_left.xml."""
     from b2h_robot.resources import resource_path
-    from b2h_robot.sim import menagerie
 
     model = tmp_path / "shadow_hand" / "left_hand.xml"
     model.parent.mkdir(parents=True)
-    model.write_text(resource_path("sim", "shadow_left.xml").read_text().replace('"rh_', '"lh_'))
+    xml = resource_path("sim", "shadow_left.xml").read_text()
+    model.write_text(xml)
     sc = MujocoScene.for_hand("shadow_left", menagerie=True, menagerie_root=tmp_path)
     h = sc.hand("shadow_left")
     assert sc.source == str(model)
     assert h.model_joint_names[:2] == ("left/lh_FFJ4", "left/lh_FFJ3")
     assert all(n.startswith("left/lh_") for n in h.model_joint_names)
     q = h.profile.rest_rad.copy()
-    q[h.profile.joint_index("rh_MFJ3")] = 1.0
+    q[h.profile.joint_index("lh_MFJ3")] = 1.0
     for _ in range(60):
         sc.step({"shadow_left": q})
-    assert sc.joint_positions("shadow_left")[h.profile.joint_index("rh_MFJ3")] == pytest.approx(1.0, abs=0.03)
-    # without the prefix map the profile's rh_* names are looked for, and the refusal names them
-    monkeypatch.setattr(menagerie, "MENAGERIE_JOINT_PREFIX", {})
-    with pytest.raises(SimModelError, match="rh_FFJ4"):
+    assert sc.joint_positions("shadow_left")[h.profile.joint_index("lh_MFJ3")] == pytest.approx(1.0, abs=0.03)
+    model.write_text(xml.replace('"lh_', '"rh_'))
+    with pytest.raises(SimModelError, match="lh_FFJ4"):
         MujocoScene.for_hand("shadow_left", menagerie=True, menagerie_root=tmp_path)

@@ -24,9 +24,6 @@ MENAGERIE_MODELS: dict[str, tuple[str, dict[str, str]]] = {
     "leap_right": ("leap_hand/right_hand.xml", _LEAP_MAP),
     "leap_left": ("leap_hand/left_hand.xml", _LEAP_MAP),
 }
-#: profiles whose joints keep the right hand's names (as every left profile does) where their Menagerie model names
-#: them for its own side: profile name -> (our joint-name prefix, the Menagerie's); Shadow's left hand is ``lh_*``
-MENAGERIE_JOINT_PREFIX: dict[str, tuple[str, str]] = {"shadow_left": ("rh_", "lh_")}
 
 
 def find_menagerie_root(explicit: str | Path | None = None) -> Path | None:
@@ -51,8 +48,7 @@ def find_menagerie_root(explicit: str | Path | None = None) -> Path | None:
 
 
 def menagerie_model(profile: HandProfile, root: str | Path | None = None) -> tuple[Path, dict[str, str]]:
-    """Path of the profile's Menagerie model and its joint-name map (identity where the names agree, a changed side
-    prefix for the profiles of :data:`MENAGERIE_JOINT_PREFIX`)."""
+    """Path of the profile's Menagerie model and its joint-name map (identity where the names agree)."""
     base = find_menagerie_root(root)
     if base is None:
         raise FileNotFoundError(
@@ -62,9 +58,7 @@ def menagerie_model(profile: HandProfile, root: str | Path | None = None) -> tup
     if profile.name in MENAGERIE_MODELS:
         rel, jmap = MENAGERIE_MODELS[profile.name]
     elif profile.sim.menagerie:
-        ours, theirs = MENAGERIE_JOINT_PREFIX.get(profile.name, ("", ""))
-        rel = profile.sim.menagerie
-        jmap = {j: theirs + j[len(ours) :] if j.startswith(ours) else j for j in profile.joint_names}
+        rel, jmap = profile.sim.menagerie, {j: j for j in profile.joint_names}
     else:
         known = sorted(set(MENAGERIE_MODELS) | {"(profiles with sim.menagerie)"})
         raise ValueError(f"hand {profile.name!r} has no Menagerie model; known: {known}")

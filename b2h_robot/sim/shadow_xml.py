@@ -9,10 +9,9 @@ the generator writes its limits into the joint ranges and actuator ctrlranges). 
 the right hand; the left hand (Shadow's left hand, the mirror image of the right) is that geometry mirrored in
 the X = 0 plane as :mod:`b2h_robot.sim.build` mirrors LEAP (positions and geom directions x -> -x, hinge axes
 a -> -M a), so the same joint angle gives the mirrored motion and every sign below holds for both hands; both
-models use the profile's joint names (``rh_*``, the same on both sides, as every left profile of ours keeps the
-right one's names; the vendor calls the left hand's ``lh_*``).  The wrist (WRJ2, WRJ1) is not modelled as
-joints: it is not in the profile and stays at 0, so the wrist housing is fixed geometry and the origin is the WRJ1
-(flexion) axis.
+models use the profile's joint names, the vendor's: ``rh_*`` for the right hand, ``lh_*`` for the left.  The
+wrist (WRJ2, WRJ1) is not modelled as joints: it is not in the profile and stays at 0, so the wrist housing is
+fixed geometry and the origin is the WRJ1 (flexion) axis.
 
 Dimensions are Shadow Robot Company's published figures for the E-series hand (technical specification, user
 manual, and the link lengths of its published kinematic description), turned into our frame; no XML or mesh of
@@ -91,6 +90,11 @@ _MASS = {
 }  # fmt: skip  # kg; 0.80 in all
 
 
+def _prefix(sd: _Side) -> str:
+    """The vendor's joint-name prefix of the side: ``rh_`` (right hand) or ``lh_`` (left hand)."""
+    return "rh_" if sd.side == "right" else "lh_"
+
+
 def _capsule(
     sd: _Side, d: np.ndarray, length: float, r: float, mat: str, m: float, start: float = 0.0
 ) -> str:  # fmt: skip
@@ -108,7 +112,7 @@ def _finger(sd: _Side, name: str, prefix: str, base: np.ndarray, rng: dict, ind:
     P = prefix.upper()
 
     def jn(k: int, axis) -> str:
-        n = f"rh_{P}J{k}"
+        n = f"{_prefix(sd)}{P}J{k}"
         lo, hi = rng[n]
         return f'<joint name="{n}" axis="{sd.ax(axis)}" range="{_fr(lo)} {_fr(hi)}"/>'
 
@@ -132,14 +136,15 @@ def _finger(sd: _Side, name: str, prefix: str, base: np.ndarray, rng: dict, ind:
 
 
 def _little_finger(sd: _Side, rng: dict) -> list[str]:
-    lo, hi = rng["rh_LFJ5"]
+    jp = _prefix(sd)
+    lo, hi = rng[f"{jp}LFJ5"]
     half = 0.0095  # metacarpal half width: the palm's strip on the little finger's line, z = -0.0425 .. -0.0235
     box_c = np.array([-0.5 * _LF_META, 0.0, 0.0])
     ind = "      "
     return [
         f"{ind}<!-- little finger (LF): metacarpal LFJ5, then J4..J1 -->",
         f'{ind}<body name="lf_metacarpal" pos="{sd.p(_LF_J5)}">',
-        f'{ind}  <joint name="rh_LFJ5" axis="{sd.ax(_LF_J5_AXIS)}" range="{_fr(lo)} {_fr(hi)}"/>',
+        f'{ind}  <joint name="{jp}LFJ5" axis="{sd.ax(_LF_J5_AXIS)}" range="{_fr(lo)} {_fr(hi)}"/>',
         f'{ind}  <geom type="box" pos="{sd.p(box_c)}" '
         f'size="{_f(0.5 * _LF_META - 0.003)} {_f(_PALM_HALF_Y)} {_f(half)}" '
         f'material="palm" mass="{_f(_MASS["lf_metacarpal"])}"/>',
@@ -154,8 +159,8 @@ def _thumb(sd: _Side, rng: dict) -> list[str]:
     s = _TH_SEG
 
     def jn(n: str, axis) -> str:
-        lo, hi = rng[f"rh_{n}"]
-        return f'<joint name="rh_{n}" axis="{sd.ax(axis)}" range="{_fr(lo)} {_fr(hi)}"/>'
+        lo, hi = rng[f"{_prefix(sd)}{n}"]
+        return f'<joint name="{_prefix(sd)}{n}" axis="{sd.ax(axis)}" range="{_fr(lo)} {_fr(hi)}"/>'
 
     ind = "      "
     hub = (f'<geom type="cylinder" size="0.0095 0.009" zaxis="{sd.p(b)}" material="servo" '
