@@ -176,6 +176,41 @@ def test_teacher_window_distils_the_teacher_on_short_windows_as_well(tmp_path):
         tiny_cfg(teacher=ck, teacher_window=32, teacher_tail=40)
 
 
+def test_teacher_stream_distils_the_frames_the_node_emits(tmp_path):
+    teacher = Trainer(tiny_cfg(epochs=1), tiny_split(), tmp_path / "t")
+    teacher.fit()
+    ck = str(tmp_path / "t" / "best.pt")
+    small = GeneratorConfig(size=8, dropout=0.0)
+    cfg = tiny_cfg(epochs=1, teacher=ck, teacher_window=16, teacher_stream=5, stream_lookahead=3, generator=small)
+    st = Trainer(cfg, tiny_split(), tmp_path / "s")
+    # segments of W + K - 1 = 20 frames; the targets: the teacher's window j (frames j .. j + 15) read at 15 - 3 = 12
+    assert st.short_x.shape[1:] == (st.train_x.shape[1], 20) and st.short_y.shape[1:] == (st.train_y.shape[1], 5)
+    for j in (0, 2, 4):
+        want = teacher_targets(teacher, st, st.short_x[:3, :, j : j + 16])[:, :, 12]
+        np.testing.assert_allclose(st.short_y[:3, :, j], want, rtol=0, atol=2e-4)
+    # the student's own stream: the same windows and frame through its network
+    seg = torch.from_numpy(st.short_x[:3])
+    st.gen.eval()
+    with torch.no_grad():
+        got = st.streamed(seg)
+        for j in range(5):
+            torch.testing.assert_close(got[:, :, j], st.gen(seg[:, :, j : j + 16])[:, :, 12], rtol=0, atol=1e-5)
+    # one step trains on the streamed values and their frame-to-frame changes; an epoch runs (8 // 5 = 1 sequence)
+    x, y = (torch.from_numpy(a[:8]) for a in (st.train_x, st.train_y))
+    logs = st.generator_step(x, y, adversarial=False, short=(seg, torch.from_numpy(st.short_y[:3])))
+    assert logs["l1_stream"] > 0 and logs["delta_stream"] > 0 and "l1_short" not in logs
+    assert [len(b) for b in st._short_batches(1, 3)] == [1, 1, 1]
+    st.fit()
+    assert "train_l1_stream" in st.history[-1]
+    bads = [(dict(teacher_stream=5), "needs teacher_window"),
+            (dict(teacher_window=16, teacher_tail=4, teacher_stream=5), "no teacher_tail"),
+            (dict(teacher_window=16, teacher_stream=1), "2 to 64"),
+            (dict(teacher_window=16, teacher_stream=5, stream_lookahead=15), "stream_lookahead=15")]  # fmt: skip
+    for bad, msg in bads:
+        with pytest.raises(ValueError, match=msg):
+            tiny_cfg(teacher=ck, **bad)
+
+
 def test_motion_gap_measures_how_much_not_where_and_the_speed_term_trains(tmp_path):
     rng = np.random.default_rng(0)
     y = torch.from_numpy(rng.standard_normal((4, 6, 20)).astype(np.float32)).cumsum(-1)

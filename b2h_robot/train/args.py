@@ -52,6 +52,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--teacher-tail", type=int, default=0, metavar="FRAMES",
                    help="with --teacher-window: the short windows' loss counts only their last FRAMES frames, the ones "
                         "the streaming node reads (lookahead + 2, e.g. 6; default 0 = the whole window)")
+    p.add_argument("--teacher-stream", type=int, default=0, metavar="K",
+                   help="with --teacher-window W: distil the stream itself: sequences of K windows one frame apart, "
+                        "the loss on the frame of each the node emits (W - 1 - --stream-lookahead), values and "
+                        "frame-to-frame changes (default 0 = off)")
+    p.add_argument("--stream-lookahead", type=int, default=4, metavar="FRAMES",
+                   help="with --teacher-stream: the node's lookahead (default 4, the node's default)")
+    p.add_argument("--stream-delta-weight", type=float, default=5.0,
+                   help="with --teacher-stream: weight of the streamed frame-to-frame changes' L1 (default 5)")
     p.add_argument("--val-fraction", type=float, default=0.3,
                    help="share of the remaining frames for validation (a dataset root without an official split: "
                         "share of its speakers held out for validation)")
@@ -119,6 +127,9 @@ def config_from_args(args: argparse.Namespace):
         teacher=None if getattr(args, "teacher", None) is None else str(args.teacher),
         teacher_window=int(getattr(args, "teacher_window", 0) or 0),
         teacher_tail=int(getattr(args, "teacher_tail", 0) or 0),
+        teacher_stream=int(getattr(args, "teacher_stream", 0) or 0),
+        stream_lookahead=int(getattr(args, "stream_lookahead", 4)),
+        stream_delta_weight=float(getattr(args, "stream_delta_weight", 5.0)),
         epochs=args.epochs,
         batch_size=args.batch_size,
         lr=args.lr,

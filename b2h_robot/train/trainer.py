@@ -78,11 +78,17 @@ class TrainConfig:
     # with teacher_window: the short windows' L1 counts only their last this many frames (0 = all), the frames the
     # streaming node reads (its lookahead + 2)
     teacher_tail: int = 0
+    # with teacher_window: distil the stream itself (0 = off): sequences of this many windows one frame apart,
+    # the loss on the one frame of each that the streaming node emits (window end - stream_lookahead), values and
+    # frame-to-frame changes (weight stream_delta_weight), i.e. on the hands a robot shows, against the teacher's
+    teacher_stream: int = 0
+    stream_lookahead: int = 4  # the node's default lookahead (frames)
+    stream_delta_weight: float = 5.0
     # generator.in_dim is derived: it is set to the channel count of arm_input
     generator: GeneratorConfig = field(default_factory=GeneratorConfig)
 
     def __post_init__(self) -> None:
-        for name in ("vel_weight", "speed_weight"):
+        for name in ("vel_weight", "speed_weight", "stream_delta_weight"):
             w = getattr(self, name)
             if not (isinstance(w, int | float) and np.isfinite(w) and w >= 0):
                 raise ValueError(f"{name}={w!r}: expected a finite number >= 0 (0 = off)")
@@ -99,6 +105,18 @@ class TrainConfig:
                 f"teacher_tail={self.teacher_tail}: expected 1 to teacher_window ({self.teacher_window}) frames "
                 "(it weights the last frames of the short distillation windows)"
             )
+        if self.teacher_stream:
+            if not self.teacher_window or self.teacher_tail:
+                raise ValueError(
+                    f"teacher_stream={self.teacher_stream}: needs teacher_window (the streaming window) and no "
+                    f"teacher_tail (got teacher_window={self.teacher_window}, teacher_tail={self.teacher_tail})"
+                )
+            if not 2 <= self.teacher_stream <= 64:
+                raise ValueError(f"teacher_stream={self.teacher_stream}: expected 2 to 64 consecutive windows")
+            if not 0 <= self.stream_lookahead < self.teacher_window - 1:
+                raise ValueError(
+                    f"stream_lookahead={self.stream_lookahead}: expected 0 to {self.teacher_window - 2} frames"
+                )
         want = arm_input_mod.input_dim(self.arm_input)
         if self.generator.in_dim != want:
             self.generator = replace(self.generator, in_dim=want)
@@ -116,6 +134,9 @@ class TrainConfig:
         d.setdefault("teacher_window", 0)
         d.setdefault("teacher_tail", 0)
         d.setdefault("speed_weight", 0.0)
+        d.setdefault("teacher_stream", 0)
+        d.setdefault("stream_lookahead", 4)
+        d.setdefault("stream_delta_weight", 5.0)
         d["generator"] = GeneratorConfig.from_dict(d["generator"])
         return cls(**d)
 
@@ -178,7 +199,13 @@ class Trainer:
         if teacher is not None:
             y = teacher_outputs(teacher, x)
         self.train_x, self.train_y = self._standardise(x, y)
-        if cfg.teacher_window:
+        if cfg.teacher_stream:
+            seg, _, _ = make_windows(train, cfg.teacher_window + cfg.teacher_stream - 1, cfg.teacher_window,
+                                     cfg.arm_input)  # fmt: skip
+            read = cfg.teacher_window - 1 - cfg.stream_lookahead
+            self.short_x, self.short_y = self._standardise(seg, teacher_stream_outputs(teacher, seg,
+                                                                                         cfg.teacher_window, read))
+        elif cfg.teacher_window:
             sx, _, _ = make_windows(train, cfg.teacher_window, cfg.teacher_window // 2, cfg.arm_input)
             self.short_x, self.short_y = self._standardise(sx, teacher_outputs(teacher, sx))
         if split.val:
@@ -229,7 +256,8 @@ class Trainer:
         """``count`` batches of short windows for this epoch (a seeded permutation, cycled), or None."""
         if self.short_x is None:
             return None
-        n, b = len(self.short_x), min(self.cfg.batch_size, len(self.short_x))
+        per = self.cfg.teacher_stream or 1  # a stream sequence is that many windows
+        n, b = len(self.short_x), min(max(1, self.cfg.batch_size // per), len(self.short_x))
         order = np.random.default_rng(self.cfg.seed * 100003 + epoch + 7919).permutation(n)
         order = np.resize(order, count * b)
         return [order[i * b : (i + 1) * b] for i in range(count)]
@@ -248,7 +276,13 @@ class Trainer:
         loss = l1
         logs = {"l1": l1.item()}
         short_out = None
-        if short is not None:
+        if short is not None and self.cfg.teacher_stream:
+            short_out, short_y = self.streamed(short[0]), short[1]
+            l1_stream = nn.functional.l1_loss(short_out, short_y)
+            d_stream = nn.functional.l1_loss(temporal_deltas(short_out), temporal_deltas(short_y))
+            loss = loss + l1_stream + self.cfg.stream_delta_weight * d_stream
+            logs["l1_stream"], logs["delta_stream"] = l1_stream.item(), d_stream.item()
+        elif short is not None:
             tail = self.cfg.teacher_tail or short[1].shape[-1]
             short_out, short_y = self.gen(short[0])[..., -tail:], short[1][..., -tail:]
             l1_short = nn.functional.l1_loss(short_out, short_y)
@@ -278,6 +312,16 @@ class Trainer:
         loss.backward()
         self.g_opt.step()
         return logs
+
+    def streamed(self, seg: torch.Tensor) -> torch.Tensor:
+        """The frames the streaming node would emit from this network for standardised input segments ``seg``
+        ``(B, C, W + K - 1)``: the K windows of W frames one frame apart, each read at ``W - 1 - stream_lookahead``,
+        as ``(B, out_dim, K)`` (``teacher_stream``)."""
+        w, k = self.cfg.teacher_window, self.cfg.teacher_stream
+        b, c = seg.shape[:2]
+        wins = seg.unfold(2, w, 1).permute(0, 2, 1, 3).reshape(b * k, c, w)  # (B*K, C, W), window j starts at j
+        out = self.gen(wins)[:, :, w - 1 - self.cfg.stream_lookahead]
+        return out.reshape(b, k, -1).transpose(1, 2)
 
     def discriminator_step(self, x: torch.Tensor, y: torch.Tensor) -> dict[str, float]:
         self.gen.eval()
@@ -489,6 +533,23 @@ def load_teacher(path: str | Path, arm_input: str, in_dim: int) -> StandardisedG
         n_in = tcfg.generator.in_dim
         raise ValueError(f"--teacher {path}: it takes {n_in} input channels, the data has {in_dim}")
     return teacher
+
+
+def teacher_stream_outputs(teacher: StandardisedGenerator, seg: np.ndarray, window: int, read: int,
+                           chunk: int = 512) -> np.ndarray:  # fmt: skip
+    """What the teacher's stream shows on raw input segments ``seg (N, W + K - 1, C)``: for each of the K windows
+    of ``window`` frames one frame apart, its output frame ``read``; ``(N, K, out_dim)`` raw 6D."""
+    n, length, c = seg.shape
+    k = length - window + 1
+    out = np.empty((n, k, teacher.generator.config.out_dim), dtype=np.float32)
+    for i in progress(range(0, n, chunk), desc="teacher stream"):
+        part = seg[i : i + chunk]
+        wins = np.lib.stride_tricks.sliding_window_view(part, window, axis=1)  # (m, K, C, W)
+        wins = np.ascontiguousarray(wins.transpose(0, 1, 3, 2).reshape(-1, window, c))
+        with torch.inference_mode():
+            y = teacher(torch.from_numpy(wins.astype(np.float32)))[:, read]
+        out[i : i + chunk] = y.numpy().reshape(len(part), k, -1)
+    return out
 
 
 def teacher_outputs(teacher: StandardisedGenerator, x: np.ndarray, batch: int = 256) -> np.ndarray:
