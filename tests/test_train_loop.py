@@ -195,6 +195,13 @@ def test_teacher_stream_distils_the_frames_the_node_emits(tmp_path):
         got = st.streamed(seg)
         for j in range(5):
             torch.testing.assert_close(got[:, :, j], st.gen(seg[:, :, j : j + 16])[:, :, 12], rtol=0, atol=1e-5)
+    # in training too the stream is the eval-mode network's (running BatchNorm statistics, left untouched by it)
+    st.gen.train()
+    bn = [m.running_mean.clone() for m in st.gen.modules() if isinstance(m, torch.nn.BatchNorm1d)]
+    torch.testing.assert_close(st.streamed(seg).detach(), got)
+    assert st.gen.training
+    assert all(torch.equal(a, m.running_mean) for a, m in
+               zip(bn, [m for m in st.gen.modules() if isinstance(m, torch.nn.BatchNorm1d)], strict=True))
     # one step trains on the streamed values and their frame-to-frame changes; an epoch runs (8 // 5 = 1 sequence)
     x, y = (torch.from_numpy(a[:8]) for a in (st.train_x, st.train_y))
     logs = st.generator_step(x, y, adversarial=False, short=(seg, torch.from_numpy(st.short_y[:3])))

@@ -316,11 +316,20 @@ class Trainer:
     def streamed(self, seg: torch.Tensor) -> torch.Tensor:
         """The frames the streaming node would emit from this network for standardised input segments ``seg``
         ``(B, C, W + K - 1)``: the K windows of W frames one frame apart, each read at ``W - 1 - stream_lookahead``,
-        as ``(B, out_dim, K)`` (``teacher_stream``)."""
+        as ``(B, out_dim, K)`` (``teacher_stream``).
+
+        The network runs in eval mode here, as the node runs it (BatchNorm with its running statistics, no
+        dropout); gradients still flow.  In train mode the batch statistics of K nearly identical windows would
+        be nothing like the running ones, and would pollute them."""
         w, k = self.cfg.teacher_window, self.cfg.teacher_stream
         b, c = seg.shape[:2]
         wins = seg.unfold(2, w, 1).permute(0, 2, 1, 3).reshape(b * k, c, w)  # (B*K, C, W), window j starts at j
-        out = self.gen(wins)[:, :, w - 1 - self.cfg.stream_lookahead]
+        was_training = self.gen.training
+        self.gen.eval()
+        try:
+            out = self.gen(wins)[:, :, w - 1 - self.cfg.stream_lookahead]
+        finally:
+            self.gen.train(was_training)
         return out.reshape(b, k, -1).transpose(1, 2)
 
     def discriminator_step(self, x: torch.Tensor, y: torch.Tensor) -> dict[str, float]:
