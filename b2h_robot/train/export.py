@@ -340,7 +340,7 @@ def dynamic_time_copy(src: str | Path, dst: str | Path, stream_window_frames: in
         raise ValueError(f"{src}: the graph with a dynamic time axis computes something else at {window} frames")
     for n in (1, 6, window // 2):
         last = new.run(None, {**feeds, md.OUT_FRAMES_NAME: np.array([n], np.int64)})[0]
-        if last.shape[1] != n or not np.allclose(last, ref[:, -n:], rtol=0, atol=1e-5):
+        if last.shape[1] != n or not np.allclose(last, ref[:, -n:], rtol=1e-5, atol=1e-5):  # float32 rounding
             raise ValueError(f"{src}: the graph's last {n} output frames differ from the full window's")
     out = Path(dst)
     out.parent.mkdir(parents=True, exist_ok=True)
