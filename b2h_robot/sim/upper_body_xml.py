@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from b2h_robot.profiles import load_hand_profile
 from b2h_robot.sim.build import CANON_TO_WORLD, _camera_xml, _f, _v, quat_wxyz, scene_assets_xml
 from b2h_robot.sim.upper_body import ARM_JOINT_TABLE, arm_axis
 from b2h_robot.skeleton.body import ARM_OFFSETS_LEFT_M
@@ -28,12 +29,6 @@ UPPER_BODY_HANDS: dict[str, tuple[str | None, str]] = {
     "allegro": ("allegro_left", "allegro_right"),
     "shadow": ("shadow_left", "shadow_right"),
 }
-_MODEL_FILES = {
-    "leap_left": "leap_left.xml", "leap_right": "leap_right.xml",
-    "amazinghand_left": "amazinghand_left.xml", "amazinghand_right": "amazinghand_right.xml",
-    "gripper_sts3215": "gripper_sts3215.xml", "allegro_left": "allegro_left.xml", "allegro_right": "allegro_right.xml",
-    "shadow_left": "shadow_left.xml", "shadow_right": "shadow_right.xml",
-}  # fmt: skip
 SPINE3_HEIGHT_M = 1.25  # world height of the canonical origin (spine3, mid-chest)
 #: arm servo gains: stiff position servos (N m / rad, N m s / rad), effort cap (N m)
 ARM_SERVO = {"kp": 1000.0, "kv": 40.0, "force": 60.0, "armature": 0.02, "damping": 1.0}
@@ -163,7 +158,7 @@ def upper_body_xml(hand: str) -> str:
     ]
     for prof in (left, right):
         if prof is not None:
-            L.append(f'    <model name="{prof}" file="{_MODEL_FILES[prof]}"/>')
+            L.append(f'    <model name="{prof}" file="{load_hand_profile(prof).sim.mjcf}"/>')  # the profile's model
     L += [
         "  </asset>",
         "  <worldbody>",
