@@ -5,7 +5,7 @@ network and quantize it.  This makes that copy, so that its streamed quality can
 same benchmark as every other candidate (the model card, "Streaming window", has the result):
 
     python benchmarks/quantize_int8.py --model M_w32.onnx --calib CORPUS/speaker_00 ... --out M_int8.onnx \
-        [--keep-float decoder.10,decoder.6]
+        [--keep-float decoder.10,decoder.6] [--compare SMALLER.onnx]
     cd benchmarks && python stream_window.py --model M_int8.onnx --data /tmp/perfcorpus --windows 32
 
 Quantization: QDQ format, convolutions only, weights int8 per output channel, activations uint8 per
@@ -15,41 +15,18 @@ streaming window (``b2h.stream_window_frames``; training data, never evaluation 
 (``export --fp16-weights``) are widened to float32 first.  ``--keep-float`` leaves the named layers'
 convolutions in float32.  The metadata (``b2h.*``) is copied unchanged.
 
-Cost: one onnxruntime session per file, one thread, the node's call (one window, its last L + 2 = 6
-frames when the graph can crop), the two files alternating, median of the rounds.
+Cost: the node's call on each file through ``HandGenerator`` (one thread; one window at the streaming window,
+its last L + 2 = 6 frames when the graph can crop), thread CPU time as ``stream_window.py`` measures it, the
+two files alternating, median of the rounds.
 """
 
 from __future__ import annotations
 
 import argparse
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
-
-
-def widen_fp16(model) -> None:
-    """Float16 initializers read through a Cast to float become float32 initializers (in place)."""
-    import onnx
-    from onnx import numpy_helper
-
-    inits = {i.name: i for i in model.graph.initializer}
-    keep = []
-    for n in model.graph.node:
-        src = inits.get(n.input[0]) if n.op_type == "Cast" and n.input else None
-        to = next((a.i for a in n.attribute if a.name == "to"), None)
-        if src is not None and src.data_type == onnx.TensorProto.FLOAT16 and to == onnx.TensorProto.FLOAT:
-            model.graph.initializer.append(numpy_helper.from_array(numpy_helper.to_array(src).astype(np.float32),
-                                                                   n.output[0]))  # fmt: skip
-            continue
-        keep.append(n)
-    del model.graph.node[:]
-    model.graph.node.extend(keep)
-    used = {x for n in keep for x in n.input}
-    for name, init in inits.items():
-        if name not in used:
-            model.graph.initializer.remove(init)
 
 
 def calibration_windows(gen, paths: list[str], window: int, count: int, seed: int = 0) -> np.ndarray:
@@ -65,12 +42,28 @@ def calibration_windows(gen, paths: list[str], window: int, count: int, seed: in
 
 
 def quantize(src: str, dst: str, calib: np.ndarray, keep_float: list[str], reduce_range: bool) -> None:
+    """``dst``: the int8 copy of ``src`` (metadata copied unchanged)."""
+    import onnx
+
+    from b2h_robot.train.export import fp32_weights_copy
+
+    with tempfile.TemporaryDirectory() as tmp:
+        wide, pre = str(Path(tmp) / "wide.onnx"), str(Path(tmp) / "pre.onnx")
+        fp32_weights_copy(src, wide)  # float16 storage (export --fp16-weights) back to float32 initializers
+        _quantize_float(wide, pre, dst, calib, keep_float, reduce_range)
+    out = onnx.load(dst)
+    del out.metadata_props[:]
+    out.metadata_props.extend(onnx.load(src).metadata_props)
+    onnx.save(out, dst)
+
+
+def _quantize_float(wide: str, pre: str, dst: str, calib: np.ndarray, keep_float: list[str],
+                    reduce_range: bool) -> None:  # fmt: skip
     import onnx
     from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantType, quantize_static
     from onnxruntime.quantization.shape_inference import quant_pre_process
 
-    model = onnx.load(src)
-    widen_fp16(model)
+    model = onnx.load(wide)
     has_crop = any(i.name == "out_frames" for i in model.graph.input)
 
     class Reader(CalibrationDataReader):
@@ -86,48 +79,30 @@ def quantize(src: str, dst: str, calib: np.ndarray, keep_float: list[str], reduc
             self.i += 8
             return feed
 
-    with tempfile.TemporaryDirectory() as tmp:
-        wide, pre = str(Path(tmp) / "wide.onnx"), str(Path(tmp) / "pre.onnx")
-        onnx.save(model, wide)
-        quant_pre_process(wide, pre, skip_symbolic_shape=True)
-        convs = [n.name for n in onnx.load(pre).graph.node if n.op_type == "Conv"]
-        exclude = [c for c in convs if any(f"/{k}/" in c for k in keep_float)]
-        missing = [k for k in keep_float if not any(f"/{k}/" in c for c in convs)]
-        if missing:
-            raise SystemExit(f"--keep-float: no convolution of layer(s) {missing}; the layers are {convs}")
-        quantize_static(pre, dst, Reader(), quant_format=QuantFormat.QDQ, per_channel=True,
-                        reduce_range=reduce_range, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
-                        op_types_to_quantize=["Conv"], nodes_to_exclude=exclude)  # fmt: skip
-    out = onnx.load(dst)
-    del out.metadata_props[:]
-    out.metadata_props.extend(onnx.load(src).metadata_props)
-    onnx.save(out, dst)
+    quant_pre_process(wide, pre, skip_symbolic_shape=True)
+    convs = [n.name for n in onnx.load(pre).graph.node if n.op_type == "Conv"]
+    exclude = [c for c in convs if any(f"/{k}/" in c for k in keep_float)]
+    missing = [k for k in keep_float if not any(f"/{k}/" in c for c in convs)]
+    if missing:
+        raise SystemExit(f"--keep-float: no convolution of layer(s) {missing}; the layers are {convs}")
+    quantize_static(pre, dst, Reader(), quant_format=QuantFormat.QDQ, per_channel=True,
+                    reduce_range=reduce_range, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
+                    op_types_to_quantize=["Conv"], nodes_to_exclude=exclude)  # fmt: skip
 
 
-def node_call_ms(paths: list[str], window: int, out_frames: int, rounds: int = 7, runs: int = 200) -> list[float]:
-    """Median wall time (ms) of one session run per file, the files alternating round by round."""
-    import onnxruntime as ort
+def node_call_ms(paths: list[str], out_frames: int, rounds: int = 7) -> list[float]:
+    """Thread CPU time (ms) of the node's call on each file at its streaming window (``stream_window.model_cpu_ms``:
+    ``HandGenerator.predict_6d`` of the last ``out_frames`` frames, median of 200 calls), the files alternating
+    round by round; the median of the rounds."""
+    from stream_window import model_cpu_ms  # the sibling benchmark's measurement (this script's folder)
 
-    sessions = []
-    for p in paths:
-        so = ort.SessionOptions()
-        so.intra_op_num_threads = so.inter_op_num_threads = 1
-        s = ort.InferenceSession(p, so, providers=["CPUExecutionProvider"])
-        ins = s.get_inputs()
-        x = (np.random.default_rng(0).standard_normal((1, window, ins[0].shape[2])) * 0.3).astype(np.float32)
-        feed = {ins[0].name: x}
-        if any(i.name == "out_frames" for i in ins):
-            feed["out_frames"] = np.array([out_frames], np.int64)
-        sessions.append((s, feed))
+    from b2h_robot.model import HandGenerator
+
+    gens = [HandGenerator(p) for p in paths]
     times: list[list[float]] = [[] for _ in paths]
     for _ in range(rounds):
-        for k, (s, feed) in enumerate(sessions):
-            for _ in range(10):
-                s.run(None, feed)
-            t = time.perf_counter()
-            for _ in range(runs):
-                s.run(None, feed)
-            times[k].append((time.perf_counter() - t) / runs * 1e3)
+        for k, g in enumerate(gens):
+            times[k].append(model_cpu_ms(g, g.stream_window_frames, last_frames=out_frames))
     return [float(np.median(t)) for t in times]
 
 
@@ -140,6 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--keep-float", default="", help="comma list of layers kept float, e.g. decoder.10,decoder.6")
     p.add_argument("--no-reduce-range", action="store_true", help="8-bit weights (saturates on AVX2 u8s8)")
     p.add_argument("--lookahead", type=int, default=4)
+    p.add_argument("--compare", default=None, help="another model timed in the same rounds (e.g. a smaller network)")
     a = p.parse_args(argv)
 
     from b2h_robot.model import HandGenerator
@@ -149,11 +125,12 @@ def main(argv: list[str] | None = None) -> int:
     calib = calibration_windows(gen, a.calib, window, a.windows)
     keep = [k for k in a.keep_float.split(",") if k]
     quantize(a.model, a.out, calib, keep, not a.no_reduce_range)
-    HandGenerator(a.out)  # the copy loads as a generator (metadata and shapes checked)
-    ms = node_call_ms([a.model, a.out], window, a.lookahead + 2)
+    ms = node_call_ms([a.model, a.out] + ([a.compare] if a.compare else []), a.lookahead + 2)
     print(f"calibration: {len(calib)} windows of {window} frames; kept float: {keep or 'none'}")
     print(f"node call ({window}-frame window, last {a.lookahead + 2} frames), one thread, median of rounds:")
     print(f"  float {ms[0]:.3f} ms   int8 {ms[1]:.3f} ms   ratio {ms[1] / ms[0]:.2f}   ({a.out})")
+    if a.compare:
+        print(f"  {a.compare}: {ms[2]:.3f} ms (int8 / it: {ms[1] / ms[2]:.2f})")
     return 0
 
 
