@@ -201,10 +201,12 @@ def test_streaming_window_on_a_dynamic_time_copy(tmp_path):
     assert (g_fixed.crops_output, g.crops_output) == (False, True)
     assert (g.window_frames, g.trained_window_frames, g.stream_window_frames) == (64, 64, 32)
     arms = np.random.default_rng(1).normal(0, 0.4, (64, 6, 3))
-    np.testing.assert_array_equal(g.predict(arms), g_fixed.predict(arms))
+    # float32 rounding apart (the cropped tail runs as 2D convolutions) the same hands
+    np.testing.assert_allclose(g.predict(arms), g_fixed.predict(arms), rtol=0, atol=1e-5)
     x = g.network_input(arms)[None]
     full = g.predict_6d(x)
-    for n in (1, 6, 64):  # the cropped final convolution gives the full window's last n frames
+    np.testing.assert_allclose(full, g_fixed.predict_6d(x), rtol=0, atol=1e-5)
+    for n in (1, 6, 57, 61, 63, 64):  # the cropped decoder tail gives the full window's last n frames
         np.testing.assert_allclose(g.predict_6d(x, last_frames=n), full[:, -n:], rtol=0, atol=1e-5)
         np.testing.assert_array_equal(g_fixed.predict_6d(x, last_frames=n), g_fixed.predict_6d(x)[:, -n:])
     np.testing.assert_allclose(g.predict_frames(arms, slice(50, 64)), g_fixed.predict(arms)[50:], rtol=0, atol=1e-4)
@@ -226,6 +228,40 @@ def test_streaming_window_on_a_dynamic_time_copy(tmp_path):
     assert StreamingInference(g_fixed, StreamConfig(**off)).W == 64
     with pytest.raises(ValueError, match="stream.window_frames"):
         StreamingInference(g_fixed, StreamConfig(window_frames=32, **off))
+
+
+def test_streaming_copy_crops_the_whole_decoder_tail(tmp_path):
+    """Both full-resolution convolutions of the decoder tail compute only the frames the last ones need (at
+    any window length), and a file that is already a streaming copy is refused with a message."""
+    onnx = pytest.importorskip("onnx", reason="the dynamic-time copy needs the train extra (onnx)")
+    torch = pytest.importorskip("torch", reason="exporting a model needs the train extra (torch)")
+    import onnxruntime as ort
+
+    from b2h_robot.train.export import _decoder_tail, dynamic_time_copy, export_standardised
+
+    torch.manual_seed(3)
+    fixed = export_standardised(_random_model(size=32), tmp_path / "fixed.onnx", fps=30.0, window_frames=64,
+                                training_data={"t": 1})  # fmt: skip
+    tail = _decoder_tail(onnx.load(str(fixed)).graph)
+    assert [c.name.split("/")[-2] for c in tail] == ["decoder.10", "decoder.6"]  # the k7 convs at full resolution
+    dyn = dynamic_time_copy(fixed, tmp_path / "dyn.onnx", stream_window_frames=32)
+    sess = ort.InferenceSession(str(dyn), providers=["CPUExecutionProvider"])
+    probe = onnx.load(str(dyn))  # every Conv's output as a graph output, to read the frames each computes
+    for n in probe.graph.node:
+        if n.op_type == "Conv":
+            probe.graph.output.append(onnx.helper.make_empty_tensor_value_info(n.output[0]))
+    psess = ort.InferenceSession(probe.SerializeToString(), providers=["CPUExecutionProvider"])
+    names = [o.name for o in psess.get_outputs()]
+    x = np.random.default_rng(4).normal(0, 0.3, (1, 32, sess.get_inputs()[0].shape[2])).astype(np.float32)
+    whole = sess.run(None, {"arms_6d": x, "out_frames": np.array([32], np.int64)})[0]
+    for n in (1, 6, 25, 29, 32):
+        got = psess.run(None, {"arms_6d": x, "out_frames": np.array([n], np.int64)})
+        np.testing.assert_allclose(got[0], whole[:, -n:], rtol=0, atol=1e-5)
+        frames = {k.split("/")[-2]: v.shape[-1] for k, v in zip(names[1:], got[1:], strict=True) if "decoder." in k}
+        assert frames["decoder.10"] == n and frames["decoder.6"] == min(n + 3, 32)
+        assert frames["decoder.1"] == 16  # before the tail's Resize: the whole window
+    with pytest.raises(ValueError, match="already a streaming copy"):
+        dynamic_time_copy(dyn, tmp_path / "again.onnx")
 
 
 def test_streaming_window_call_equals_the_checked_public_steps():

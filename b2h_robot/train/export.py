@@ -308,7 +308,8 @@ def dynamic_time_copy(src: str | Path, dst: str | Path, stream_window_frames: in
 
     Only the declared shapes change (``time`` instead of the window length on the inputs and the output):
     the network is convolutional with a scale-2 ``Resize``, so it runs any multiple of 4 frames, and at the
-    trained window it computes exactly what the original does (checked here).  ``stream_window_frames``
+    trained window it computes what the original does to float32 rounding (checked here, also for the last
+    few frames alone, which is all the cropped decoder tail computes when asked).  ``stream_window_frames``
     goes into the metadata (``b2h.stream_window_frames``): the window the streaming node then runs by
     default; choose it by scoring the streaming error at several windows (``benchmarks/stream_window.py``).
     """
@@ -323,7 +324,7 @@ def dynamic_time_copy(src: str | Path, dst: str | Path, stream_window_frames: in
         if len(dims) >= 2:
             dims[1].ClearField("dim_value")
             dims[1].dim_param = "time"
-    _crop_last_conv(proto)
+    _crop_decoder_tail(proto)
     if stream_window_frames is not None:
         sw = int(stream_window_frames)
         if sw <= 0 or sw % 4 or sw > window:
@@ -336,57 +337,135 @@ def dynamic_time_copy(src: str | Path, dst: str | Path, stream_window_frames: in
              for i in old.get_inputs()}  # fmt: skip
     ref = old.run(None, feeds)[0]
     full = new.run(None, {**feeds, md.OUT_FRAMES_NAME: np.array([window], np.int64)})[0]
-    if not np.array_equal(full, ref):
+    if not np.allclose(full, ref, rtol=1e-5, atol=1e-5):  # float32 rounding (the tail runs as 2D convolutions)
         raise ValueError(f"{src}: the graph with a dynamic time axis computes something else at {window} frames")
-    for n in (1, 6, window // 2):
+    for n in sorted({1, 6, window // 2, window - 3, window - 1}):
         last = new.run(None, {**feeds, md.OUT_FRAMES_NAME: np.array([n], np.int64)})[0]
         if last.shape[1] != n or not np.allclose(last, ref[:, -n:], rtol=1e-5, atol=1e-5):  # float32 rounding
             raise ValueError(f"{src}: the graph's last {n} output frames differ from the full window's")
+    if stream_window_frames is not None:  # and at the streaming window: its last frames alone against all of it
+        short = {k: v[:, -sw:] for k, v in feeds.items()}
+        whole = new.run(None, {**short, md.OUT_FRAMES_NAME: np.array([sw], np.int64)})[0]
+        last = new.run(None, {**short, md.OUT_FRAMES_NAME: np.array([6], np.int64)})[0]
+        if not np.allclose(last, whole[:, -6:], rtol=1e-5, atol=1e-5):
+            raise ValueError(f"{src}: at {sw} frames the graph's last 6 output frames differ from the window's")
     out = Path(dst)
     out.parent.mkdir(parents=True, exist_ok=True)
     onnx.save(proto, str(out))
     return out
 
 
-def _crop_last_conv(proto: onnx.ModelProto) -> None:
-    """Let the graph compute only its last ``out_frames`` output frames in the final convolution.
+#: per-frame operations the decoder tail may have between two convolutions (they commute with a crop in time)
+_PER_FRAME_OPS = frozenset({"Relu", "LeakyRelu", "BatchNormalization", "Identity"})
 
-    The streaming node reads a window's last few frames only, and the final convolution (out_dim x out_dim
-    x 7 at full time resolution) is the single most expensive layer of a small network.  Its input gets 3
-    zero frames on the left (half the kernel, what its own left padding was) and is sliced to the last
-    ``out_frames + 3`` frames; with right padding 3 only, the convolution then yields exactly the last
-    ``out_frames`` frames of the original (all of them at ``out_frames`` = the window).  A new int64 input
-    ``out_frames`` (shape [1]) selects it.
+
+def _is_same_conv(node: onnx.NodeProto) -> bool:
+    from onnx import helper
+
+    a = {x.name: helper.get_attribute_value(x) for x in node.attribute}
+    k = a.get("kernel_shape", [0])[0]
+    return len(a.get("kernel_shape", [])) == 1 and k % 2 == 1 and a.get("pads") == [k // 2, k // 2] \
+        and a.get("strides", [1]) == [1] and a.get("dilations", [1]) == [1] and a.get("group", 1) == 1
+
+
+def _decoder_tail(g: onnx.GraphProto) -> list[onnx.NodeProto]:
+    """The last Conv and the stride-1 'same' Convs before it that reach it through per-frame ops only, last first."""
+    producer = {o: n for n in g.node for o in n.output}
+    uses: dict[str, int] = {}
+    for n in g.node:
+        for i in n.input:
+            uses[i] = uses.get(i, 0) + 1
+    convs = [n for n in g.node if n.op_type == "Conv"]
+    if not convs or not _is_same_conv(convs[-1]):
+        name = convs[-1].name if convs else "(none)"
+        raise ValueError(f"the last Conv ({name}) is not a stride-1 'same' convolution: cannot crop it")
+    chain = [convs[-1]]
+    while True:
+        x = chain[-1].input[0]
+        p = producer.get(x)
+        while p is not None and p.op_type in _PER_FRAME_OPS and uses.get(p.output[0], 0) == 1:
+            p = producer.get(p.input[0])
+        if p is None or p.op_type != "Conv" or not _is_same_conv(p) or uses.get(p.output[0], 0) != 1:
+            return chain
+        chain.append(p)
+
+
+def _crop_decoder_tail(proto: onnx.ModelProto) -> None:
+    """Let the graph compute only its last ``out_frames`` output frames in its decoder tail.
+
+    The streaming node reads a window's last few frames only, and the decoder tail (the out_dim x out_dim x 7
+    final convolution and the convolution before it, both at full time resolution, with per-frame ops
+    between) is most of a small network's cost.  Each of those convolutions gets half its kernel of zero
+    frames on the left (what its own left padding was) and is sliced to the last ``out_frames + extra + half``
+    frames, where ``extra`` is what the convolutions after it need beyond ``out_frames``; with right padding
+    only, each then yields exactly the last frames of the original (all of them when the slice reaches the
+    start).  A new int64 input ``out_frames`` (shape [1]) selects the count.
     """
     from onnx import TensorProto, helper, numpy_helper
 
     g = proto.graph
-    convs = [n for n in g.node if n.op_type == "Conv"]
-    last = convs[-1]
-    attrs = {a.name: helper.get_attribute_value(a) for a in last.attribute}
-    k = attrs.get("kernel_shape", [0])[0]
-    if attrs.get("pads") != [k // 2, k // 2] or attrs.get("strides", [1]) != [1] or k % 2 == 0:
-        raise ValueError(f"the last Conv ({last.name}) is not a stride-1 'same' convolution: cannot crop it")
-    half = k // 2
-    x = last.input[0]
+    if any(i.name == md.OUT_FRAMES_NAME for i in g.input):
+        raise ValueError(f"the graph already has an {md.OUT_FRAMES_NAME!r} input (already a streaming copy): "
+                         "make the copy from the exported full-window file")  # fmt: skip
+    tail = _decoder_tail(g)
     g.input.append(helper.make_tensor_value_info(md.OUT_FRAMES_NAME, TensorProto.INT64, [1]))
     g.initializer.extend([
-        numpy_helper.from_array(np.array([0, 0, half, 0, 0, 0], np.int64), "b2h_crop_pads"),
-        numpy_helper.from_array(np.array([half], np.int64), "b2h_crop_half"),
         numpy_helper.from_array(np.array([np.iinfo(np.int64).max], np.int64), "b2h_crop_end"),
         numpy_helper.from_array(np.array([2], np.int64), "b2h_crop_axis"),
     ])  # fmt: skip
-    nodes = [
-        helper.make_node("Pad", [x, "b2h_crop_pads"], ["b2h_crop_padded"], mode="constant"),
-        helper.make_node("Add", [md.OUT_FRAMES_NAME, "b2h_crop_half"], ["b2h_crop_len"]),
-        helper.make_node("Neg", ["b2h_crop_len"], ["b2h_crop_start"]),
-        helper.make_node("Slice", ["b2h_crop_padded", "b2h_crop_start", "b2h_crop_end", "b2h_crop_axis"],
-                         ["b2h_crop_x"]),  # fmt: skip
-    ]
-    last.input[0] = "b2h_crop_x"
-    for a in last.attribute:
-        if a.name == "pads":
-            a.CopyFrom(helper.make_attribute("pads", [0, half]))
-    i = list(g.node).index(last)
-    for n in reversed(nodes):
-        g.node.insert(i, n)
+    extra = 0
+    for j, conv in enumerate(tail):
+        half = helper.get_attribute_value(next(a for a in conv.attribute if a.name == "kernel_shape"))[0] // 2
+        p = f"b2h_crop{j}"
+        g.initializer.extend([
+            numpy_helper.from_array(np.array([0, 0, half, 0, 0, 0], np.int64), f"{p}_pads"),
+            numpy_helper.from_array(np.array([extra + half], np.int64), f"{p}_more"),
+        ])  # fmt: skip
+        nodes = [
+            helper.make_node("Pad", [conv.input[0], f"{p}_pads"], [f"{p}_padded"], mode="constant"),
+            helper.make_node("Add", [md.OUT_FRAMES_NAME, f"{p}_more"], [f"{p}_len"]),
+            helper.make_node("Neg", [f"{p}_len"], [f"{p}_start"]),
+            helper.make_node("Slice", [f"{p}_padded", f"{p}_start", "b2h_crop_end", "b2h_crop_axis"], [f"{p}_x"]),
+        ]
+        conv.input[0] = f"{p}_x"
+        for a in conv.attribute:
+            if a.name == "pads":
+                a.CopyFrom(helper.make_attribute("pads", [0, half]))
+        i = list(g.node).index(conv)
+        for n in reversed(nodes):
+            g.node.insert(i, n)
+        extra += half
+    _as_2d_convs(proto, {c.name for c in tail})
+
+
+def _as_2d_convs(proto: onnx.ModelProto, names: set[str]) -> None:
+    """Run the named 1D convolutions as 2D ones over a height of 1 (the same arithmetic).
+
+    onnxruntime's CPU provider gives 2D convolutions its blocked (NCHWc) kernels, which are about twice as
+    fast on the few output frames of the cropped tail as its 1D path (measured on AVX2: 0.61 -> 0.46 ms per
+    streaming window of the P = 128 model with the crop).  Unsqueeze/Squeeze around each one.
+    """
+    from onnx import helper, numpy_helper
+
+    g = proto.graph
+    g.initializer.append(numpy_helper.from_array(np.array([2], np.int64), "b2h_height_axis"))
+    for conv in [n for n in g.node if n.op_type == "Conv" and n.name in names]:
+        a = {x.name: helper.get_attribute_value(x) for x in conv.attribute}
+        y = conv.output[0]
+        x4, w4, y4 = f"{conv.name}_x2d", f"{conv.name}_w2d", f"{conv.name}_y2d"
+        before = [  # the weight's Unsqueeze is folded into a constant when the session loads
+            helper.make_node("Unsqueeze", [conv.input[0], "b2h_height_axis"], [x4]),
+            helper.make_node("Unsqueeze", [conv.input[1], "b2h_height_axis"], [w4]),
+        ]
+        after = helper.make_node("Squeeze", [y4, "b2h_height_axis"], [y])
+        conv.input[0], conv.input[1], conv.output[0] = x4, w4, y4
+        del conv.attribute[:]
+        conv.attribute.extend([
+            helper.make_attribute("kernel_shape", [1, a["kernel_shape"][0]]),
+            helper.make_attribute("pads", [0, a["pads"][0], 0, a["pads"][1]]),
+            helper.make_attribute("strides", [1, 1]),
+        ])  # fmt: skip
+        i = list(g.node).index(conv)
+        g.node.insert(i + 1, after)
+        for n in reversed(before):
+            g.node.insert(i, n)
