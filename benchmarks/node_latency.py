@@ -171,12 +171,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seconds", type=float, default=20.0, help="seconds per scenario (default 20)")
     p.add_argument("--rate", type=float, default=60.0)
     p.add_argument("--json", action="store_true")
+    p.add_argument("--model", default=None, help="ONNX file or shipped model name (default: the shipped default)")
+    p.add_argument("--profile", action="store_true",
+                   help="instead: the per-stage CPU table (b2h-robot run --profile) of live VMC with no hand and LEAP")
     a = p.parse_args(argv)
     from b2h_robot.model import HandGenerator
     from b2h_robot.node.log import setup_logging
 
     setup_logging("warning", "text")
-    gen = HandGenerator()
+    gen = HandGenerator(a.model)
+    if a.profile:
+        for hand in (None, "leap_right"):
+            r = run_scenario(rate_hz=a.rate, seconds=a.seconds, generator=gen, kind="vmc", hand=hand, profile=True)
+            print(f"\n{hand or 'no robot hand'} ({gen.path.name}, {a.seconds:g} s, load {os.getloadavg()[0]:.2f}):\n")
+            print(r["profile_table"])
+        return 0
     rows = [run_scenario(rate_hz=a.rate, seconds=a.seconds, generator=gen, **s) for s in SCENARIOS]
     out = {"machine": machine(), "scenarios": rows}
     if a.json:

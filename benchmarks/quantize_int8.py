@@ -90,22 +90,6 @@ def _quantize_float(wide: str, pre: str, dst: str, calib: np.ndarray, keep_float
                     op_types_to_quantize=["Conv"], nodes_to_exclude=exclude)  # fmt: skip
 
 
-def node_call_ms(paths: list[str], out_frames: int, rounds: int = 7) -> list[float]:
-    """Thread CPU time (ms) of the node's call on each file at its streaming window (``stream_window.model_cpu_ms``:
-    ``HandGenerator.predict_6d`` of the last ``out_frames`` frames, median of 200 calls), the files alternating
-    round by round; the median of the rounds."""
-    from stream_window import model_cpu_ms  # the sibling benchmark's measurement (this script's folder)
-
-    from b2h_robot.model import HandGenerator
-
-    gens = [HandGenerator(p) for p in paths]
-    times: list[list[float]] = [[] for _ in paths]
-    for _ in range(rounds):
-        for k, g in enumerate(gens):
-            times[k].append(model_cpu_ms(g, g.stream_window_frames, last_frames=out_frames))
-    return [float(np.median(t)) for t in times]
-
-
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--model", required=True, help="the float generator (a streaming-window copy)")
@@ -125,6 +109,8 @@ def main(argv: list[str] | None = None) -> int:
     calib = calibration_windows(gen, a.calib, window, a.windows)
     keep = [k for k in a.keep_float.split(",") if k]
     quantize(a.model, a.out, calib, keep, not a.no_reduce_range)
+    from stream_window import node_call_ms  # the sibling benchmark's measurement (this script's folder)
+
     ms = node_call_ms([a.model, a.out] + ([a.compare] if a.compare else []), a.lookahead + 2)
     print(f"calibration: {len(calib)} windows of {window} frames; kept float: {keep or 'none'}")
     print(f"node call ({window}-frame window, last {a.lookahead + 2} frames), one thread, median of rounds:")

@@ -10,6 +10,7 @@ can).  The model needs a dynamic time axis for W below its trained window
 (``b2h-robot export MODEL.onnx --out NEW.onnx --stream-window W``).
 
     python benchmarks/stream_window.py --model M.onnx --data /tmp/perfcorpus [--windows 64,32,24] [--json]
+    python benchmarks/stream_window.py --model default --compare small OTHER.onnx --cost-only   # cost, alternating
 
 Without --data: held-out procedural speakers (``sample_styles(n, seed=4242)``) as in node_lookahead.py;
 the real clips in ../shared/data/real are scored too when present (--no-real skips them).
@@ -67,6 +68,20 @@ def model_cpu_ms(gen, window: int, repeats: int = 200, last_frames: int | None =
     return float(np.median(ts) * 1e3)
 
 
+def node_call_ms(paths: list[str], out_frames: int, rounds: int = 7) -> list[float]:
+    """Thread CPU time (ms) of the node's call on each file at its streaming window (:func:`model_cpu_ms` of
+    the last ``out_frames`` frames, median of 200 calls), the files alternating round by round; the median
+    of the rounds."""
+    from b2h_robot.model import HandGenerator
+
+    gens = [HandGenerator(p) for p in paths]
+    times: list[list[float]] = [[] for _ in paths]
+    for _ in range(rounds):
+        for k, g in enumerate(gens):
+            times[k].append(model_cpu_ms(g, g.stream_window_frames, last_frames=out_frames))
+    return [float(np.median(t)) for t in times]
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--model", default=None, help="ONNX generator (default: the shipped model)")
@@ -77,7 +92,24 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seconds", type=float, default=30.0)
     p.add_argument("--no-real", action="store_true")
     p.add_argument("--json", action="store_true")
+    p.add_argument("--compare", nargs="+", default=[], metavar="ONNX",
+                   help="also time these models' node call, alternating with --model round by round")
+    p.add_argument("--rounds", type=int, default=7, help="rounds of the --compare timing (default 7)")
+    p.add_argument("--cost-only", action="store_true", help="only the --compare timing, no streaming scores")
     a = p.parse_args(argv)
+    if a.compare:
+        from b2h_robot.model import model_path
+
+        paths = [str(model_path(m)) for m in [a.model, *a.compare]]
+        ms = node_call_ms(paths, a.lookahead + 2, a.rounds)
+        print(f"node call (each file's streaming window, last {a.lookahead + 2} frames), one thread, "
+              f"median of {a.rounds} alternating rounds:")  # fmt: skip
+        for path, m in zip(paths, ms, strict=True):
+            print(f"  {m:7.3f} ms  x{m / ms[0]:5.2f}  {path}")
+        if a.cost_only:
+            return 0
+    elif a.cost_only:
+        p.error("--cost-only needs --compare")
 
     from b2h_robot.evaluate.realism import realism_stats, summarise
     from b2h_robot.evaluate.report import evaluate

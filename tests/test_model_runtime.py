@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -55,6 +56,31 @@ def test_predict_long_any_length_and_agrees_with_predict_on_one_window():
     assert g.predict_long(arms[:10]).shape == (10, 2, 16, 3)
     one = arms[:64]
     np.testing.assert_allclose(g.predict_long(one, ood_prior=False), g.predict(one), atol=1e-5)
+
+
+def test_shipped_models_by_name(tmp_path, monkeypatch):
+    """'default' and 'small' name the two shipped files (docs/model-card.md): the P = 128 default and the
+    P = 64 student, both streaming copies with scores and OOD statistics; a file of that name wins; an
+    unknown name is refused with the names listed."""
+    from b2h_robot.model import SHIPPED_MODELS, model_path
+
+    assert set(SHIPPED_MODELS) == {"default", "small"}
+    sizes = {}
+    for name in SHIPPED_MODELS:
+        g = HandGenerator(name)
+        assert g.path == model_path(name) and g.path.parent == default_model_path().parent and g.path.is_file()
+        assert g.crops_output and g.stream_window_frames == 32 and g.ood is not None
+        assert {"heldout_procedural", "real_clips"} <= set(g.metadata["b2h.eval"])
+        sizes[name] = g.metadata["b2h.training_data"]["train_config"]["generator"]["size"]
+    assert HandGenerator("default").path == HandGenerator().path == default_model_path()
+    assert sizes == {"default": 128, "small": 64}
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "small").write_bytes(b"not a model")
+    assert model_path("small") == Path("small")  # a file of that name is what the user means
+    with pytest.raises(ValueError, match="not a loadable ONNX model"):
+        HandGenerator("small")
+    with pytest.raises(FileNotFoundError, match="shipped model: default, small"):
+        HandGenerator("tiny")
 
 
 @pytest.mark.parametrize(

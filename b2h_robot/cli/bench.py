@@ -25,7 +25,8 @@ temporary folder (--variants-dir keeps them) and timed too; their accuracy cost 
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--model", type=Path, default=None, help="ONNX generator (default: the shipped model)")
+    p.add_argument("--model", type=Path, default=None,
+                   help="ONNX generator file, or a shipped model: default, small (default: the shipped default)")
     p.add_argument("--runs", type=int, default=1000, help="timed runs per backend (>= 500 recommended)")
     p.add_argument("--warmup", type=int, default=50)
     p.add_argument("--no-torch", action="store_true", help="skip the PyTorch eager comparison")

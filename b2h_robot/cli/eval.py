@@ -40,7 +40,8 @@ examples:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--model", type=Path, default=None, help="ONNX generator (default: the shipped model)")
+    p.add_argument("--model", type=Path, default=None,
+                   help="ONNX generator file, or a shipped model: default, small (default: the shipped default)")
     p.add_argument("--data", nargs="+", required=True, metavar="PATH", help="clips/folders/motion files to score")
     p.add_argument("--train-data", nargs="+", default=None, metavar="PATH",
                    help="training clips for the nearest-neighbour baseline (omit to skip it)")
@@ -70,7 +71,11 @@ def run(args: argparse.Namespace) -> int:
     from b2h_robot.model.ood import EASED_THRESHOLD
     from b2h_robot.node.stream import StreamConfig
 
-    gen = HandGenerator(args.model, intra_op_threads=args.threads)
+    try:
+        gen = HandGenerator(args.model, intra_op_threads=args.threads)
+    except (FileNotFoundError, ValueError) as e:
+        print(f"b2h-robot eval: {e}", file=sys.stderr)
+        return 2
     licences = licence_lines(gen.metadata.get(md.KEY_TRAINING_DATA, {}))
     for line in licences:
         print(f"model {gen.path}: licence of its training data: {line}", file=sys.stderr)

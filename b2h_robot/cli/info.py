@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 NAME = "info"
 HELP = "list the hand profiles, MuJoCo models, node configs and generator models this installation ships"
@@ -19,7 +20,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--check", action="store_true", help="open each shipped ONNX model and read its metadata")
     p.add_argument("--model", action="append", default=[], metavar="ONNX",
-                   help="also describe this exported model (its training data and their licences); repeatable")
+                   help="also describe this exported model (a path, or a shipped model's name: default, small; "
+                        "its training data and their licences); repeatable")
 
 
 def describe_model(path) -> dict:
@@ -62,15 +64,27 @@ def collect(check: bool = False, extra_models: list | tuple = ()) -> dict:
     if check:
         for rel in out["folders"]["models"]["files"]:
             models[rel] = describe_model(resource_dir("models") / rel)
-    for path in extra_models:
-        models[str(path)] = describe_model(path)
+    for spec in extra_models:
+        from pathlib import Path
+
+        from b2h_robot.model import SHIPPED_MODELS, model_path
+
+        path = model_path(spec)
+        if not Path(path).is_file():
+            names = ", ".join(SHIPPED_MODELS)
+            raise FileNotFoundError(f"--model {spec}: no such file (a path, or a shipped model: {names})")
+        models[str(spec)] = describe_model(path)
     if models:
         out["models"] = models
     return out
 
 
 def run(args: argparse.Namespace) -> int:
-    info = collect(check=args.check, extra_models=args.model)
+    try:
+        info = collect(check=args.check, extra_models=args.model)
+    except FileNotFoundError as e:
+        print(f"b2h-robot info: {e}", file=sys.stderr)
+        return 2
     if args.json:
         print(json.dumps(info, indent=2))
         return 0

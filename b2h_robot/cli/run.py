@@ -41,7 +41,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mode", choices=("stream", "planned"), default=None, help="overrides [model] mode")
     p.add_argument("--ood-prior", choices=("on", "off"), default=None,
                    help="ease the hands toward rest on unfamiliar arm motion ([stream] ood_prior; default on)")
-    p.add_argument("--model", default=None, help="ONNX model (default: the shipped model)")
+    p.add_argument("--model", default=None,
+                   help="ONNX model file, or a shipped model: default, small (docs/model-card.md)")
     p.add_argument("--log-format", choices=("json", "text"), default=None)
     p.add_argument("--log-level", choices=("debug", "info", "warning", "error"), default=None)
 

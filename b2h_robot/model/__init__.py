@@ -1,5 +1,5 @@
 """Generator runtime (onnxruntime + numpy; importing this package never imports torch)."""
 
-from b2h_robot.model.generator import DEFAULT_MODEL_NAME, HandGenerator, default_model_path
+from b2h_robot.model.generator import DEFAULT_MODEL_NAME, SHIPPED_MODELS, HandGenerator, default_model_path, model_path
 
-__all__ = ["HandGenerator", "default_model_path", "DEFAULT_MODEL_NAME"]
+__all__ = ["HandGenerator", "default_model_path", "model_path", "DEFAULT_MODEL_NAME", "SHIPPED_MODELS"]

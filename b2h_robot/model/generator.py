@@ -1,7 +1,8 @@
 """The generator runtime: an exported Body2Hands model on onnxruntime (numpy only, never torch).
 
 ``HandGenerator(path=None)`` loads ``models/b2h_default.onnx`` (found through
-:func:`b2h_robot.resources.resource_dir`) or the given file, checks its metadata (format, joint layout
+:func:`b2h_robot.resources.resource_dir`), a shipped model by name (``"small"``: ``models/b2h_small.onnx``)
+or the given file, checks its metadata (format, joint layout
 version, fps, window length) and runs it on one intra-op thread unless told otherwise.  Rotations
 go through :mod:`b2h_robot.skeleton.rotations` only.
 
@@ -32,15 +33,31 @@ from b2h_robot.skeleton.joints import N_ARM, N_HAND
 from b2h_robot.skeleton.rotations import finite_sixd_to_quat, sixd_to_aa, sixd_to_quat
 
 DEFAULT_MODEL_NAME = "b2h_default.onnx"
+#: the models shipped in models/ (docs/model-card.md), by the names a model path may also be given as
+SHIPPED_MODELS = {"default": DEFAULT_MODEL_NAME, "small": "b2h_small.onnx"}
 OUT_DIM = 2 * N_HAND * 6  # 192
 
 
 def default_model_path() -> Path:
     """Path of the shipped default model."""
-    p = resource_dir("models") / DEFAULT_MODEL_NAME
+    return _shipped(DEFAULT_MODEL_NAME)
+
+
+def _shipped(file_name: str) -> Path:
+    p = resource_dir("models") / file_name
     if not p.is_file():
-        raise FileNotFoundError(f"the shipped default model {p} is missing; is the installation complete?")
+        raise FileNotFoundError(f"the shipped model {p} is missing; is the installation complete?")
     return p
+
+
+def model_path(spec: str | Path | None) -> Path:
+    """The model file a user names: None -> the shipped default; the name of a shipped model
+    (``default``, ``small``: :data:`SHIPPED_MODELS`) -> its file, unless a file of that name exists; else the path."""
+    if spec is None:
+        return default_model_path()
+    if str(spec) in SHIPPED_MODELS and not Path(spec).exists():
+        return _shipped(SHIPPED_MODELS[str(spec)])
+    return Path(spec)
 
 
 def _finite(x: np.ndarray, name: str) -> None:
@@ -59,9 +76,10 @@ class HandGenerator:
     def __init__(self, path: str | Path | None = None, *, intra_op_threads: int = 1) -> None:
         import onnxruntime as ort
 
-        self.path = Path(path) if path is not None else default_model_path()
+        self.path = model_path(path)
         if not self.path.is_file():
-            raise FileNotFoundError(f"generator model {self.path} not found")
+            names = ", ".join(SHIPPED_MODELS)
+            raise FileNotFoundError(f"generator model {self.path} not found (a path, or a shipped model: {names})")
         if intra_op_threads < 0:
             raise ValueError(f"intra_op_threads must be >= 0 (0 = onnxruntime default), got {intra_op_threads}")
         opts = ort.SessionOptions()

@@ -64,7 +64,8 @@ _SCHEMA: dict[str, dict[str, tuple[tuple[type, ...], str]]] = {
     "source": {"uri": ((str,), f"a source URI ({', '.join(s + ':' for s in SOURCE_SCHEMES)})")},
     "sinks": {"uris": ((list,), f"a list of sink URIs ({', '.join(s + ':' for s in SINK_SCHEMES)})")},
     "model": {
-        "path": ((str,), "a path to an .onnx model, or '' for the shipped default"),
+        "path": ((str,), "a path to an .onnx model, a shipped model's name ('default', 'small'), "
+                         "or '' for the shipped default"),
         "mode": ((str,), f"one of {MODES}"),
         "threads": ((int,), "an integer >= 1 (onnxruntime intra-op threads)"),
     },
