@@ -87,6 +87,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--model", default=None, help="ONNX generator (default: the shipped model)")
     p.add_argument("--windows", default="64,32", help="comma list of window lengths (frames, multiples of 4)")
     p.add_argument("--lookahead", type=int, default=4)
+    p.add_argument("--infer-every", default="0", metavar="K[,K...]",
+                   help="comma list of stream.infer_every_ticks values to stream with (0 = the node's default, "
+                        "one window per model frame; 4 = one per two model frames at 60 Hz)")
     p.add_argument("--data", nargs="+", default=None, help="held-out clips/folders (default: procedural speakers)")
     p.add_argument("--clips", type=int, default=3)
     p.add_argument("--seconds", type=float, default=30.0)
@@ -119,6 +122,12 @@ def main(argv: list[str] | None = None) -> int:
 
     gen = HandGenerator(a.model)
     windows = [int(w) for w in a.windows.split(",")]
+    everys = [int(k) for k in a.infer_every.split(",")]
+    variants = [(w, k) for w in windows for k in everys]
+
+    def key(w: int, k: int) -> str:
+        return f"W{w}" if k == 0 else f"W{w}k{k}"
+
     sets = _sets(gen, a.data, a.clips, a.seconds, not a.no_real)
     out: dict = {"model": str(gen.path), "lookahead": a.lookahead, "sets": {}, "model_cpu_ms": {},
                  "model_cpu_ms_node": {}, "node_out_frames": a.lookahead + 2}  # fmt: skip
@@ -127,7 +136,10 @@ def main(argv: list[str] | None = None) -> int:
         # the node's own call: the window's last L + 2 frames (cropped in the graph when it can)
         out["model_cpu_ms_node"][w] = round(model_cpu_ms(gen, w, last_frames=a.lookahead + 2), 3)
     for name, clips in sets.items():
-        preds = {f"W{w}": StreamingPredictor(gen, a.lookahead, config=StreamConfig(window_frames=w)) for w in windows}
+        preds = {
+            key(w, k): StreamingPredictor(gen, a.lookahead, config=StreamConfig(window_frames=w, infer_every_ticks=k))
+            for w, k in variants
+        }
         hands = {k: [pr(c.clip.arms) for c in clips] for k, pr in preds.items()}
         cached = {k: iter(v) for k, v in hands.items()}
         rep = evaluate(clips, {k: (lambda arms, it=cached[k]: next(it)) for k in preds})
@@ -146,13 +158,13 @@ def main(argv: list[str] | None = None) -> int:
     print(f"model {out['model']}, lookahead {a.lookahead}, 60 Hz ticks, default stream config")
     for name, res in out["sets"].items():
         print(f"\n{name}: {res['clips']} clips, {res['frames']} frames")
-        print(f"{'W':>4s} {'model ms':>9s} {'node ms':>8s} {'error mm':>9s} {'steady':>7s} {'speed':>6s} {'jerk':>6s} "
-              f"{'hf %':>6s} {'oor %':>6s}")
-        for w in windows:
-            r = res["rows"][f"W{w}"]
-            print(f"{w:4d} {out['model_cpu_ms'][w]:9.3f} {out['model_cpu_ms_node'][w]:8.3f} {r['mm']:9.3f} "
-                  f"{r['steady_mm']:7.3f} {r['speed_ratio']:6.3f} {r['jerk_ratio']:6.3f} {r['high_freq_pct']:6.2f} "
-                  f"{r['out_of_range_pct']:6.2f}")
+        print(f"{'W':>4s} {'k':>2s} {'model ms':>9s} {'node ms':>8s} {'error mm':>9s} {'steady':>7s} "
+              f"{'speed':>6s} {'jerk':>6s} {'hf %':>6s} {'oor %':>6s}")
+        for w, k in variants:
+            r = res["rows"][key(w, k)]
+            print(f"{w:4d} {k or '-':>2} {out['model_cpu_ms'][w]:9.3f} {out['model_cpu_ms_node'][w]:8.3f} "
+                  f"{r['mm']:9.3f} {r['steady_mm']:7.3f} {r['speed_ratio']:6.3f} {r['jerk_ratio']:6.3f} "
+                  f"{r['high_freq_pct']:6.2f} {r['out_of_range_pct']:6.2f}")
     return 0
 
 
