@@ -94,9 +94,29 @@ def test_profile_writes_the_per_stage_cpu_table(tmp_path):
     for stage in ("drain, decode and admit input", "tick pose", "retarget amazinghand_right", "model (network)",
                   "window resample", "rest of the loop"):  # fmt: skip
         assert stage in text, text
+    assert "\nmachine: " in text and "logical CPUs" in text, text  # where the figures were measured
     d = json.loads(js.read_text())
+    assert d["machine"]["logical_cpus"] == os.cpu_count() and d["machine"]["cpu"], d["machine"]
     assert d["ticks"] > 150
     stages = {s["stage"]: s for s in d["stages"]}
     assert stages["model (network)"]["calls"] >= 60 and stages["model (network)"]["cpu_s"] > 0
     total = sum(s["cpu_s"] for s in d["stages"])
     assert total == pytest.approx(d["process_cpu_s"], rel=0.05, abs=0.02)
+
+
+def test_machine_summary_reads_x86_and_arm_cpuinfo(tmp_path):
+    """The profile's machine line: the CPU model and vector extensions from x86 and from ARM-board cpuinfo."""
+    from b2h_robot.node.profile import machine_summary
+
+    x86 = tmp_path / "x86"
+    x86.write_text("processor\t: 0\nmodel name\t: Intel(R) Xeon(R) Processor\nflags\t\t: fpu sse avx2 avx512f\n\n"
+                   "processor\t: 1\nmodel name\t: Intel(R) Xeon(R) Processor\nflags\t\t: fpu sse avx2 avx512f\n")
+    m = machine_summary(str(x86))
+    assert m["cpu"] == "Intel(R) Xeon(R) Processor" and m["vector"] == ["avx512f", "avx2"]
+    arm = tmp_path / "arm"  # a Raspberry Pi 4's layout: Features per core, the board in Model
+    arm.write_text("processor\t: 0\nBogoMIPS\t: 108.00\nFeatures\t: fp asimd evtstrm crc32 cpuid\n\n"
+                   "Hardware\t: BCM2835\nModel\t\t: Raspberry Pi 4 Model B Rev 1.4\n")
+    m = machine_summary(str(arm))
+    assert m["cpu"] == "Raspberry Pi 4 Model B Rev 1.4" and m["vector"] == ["asimd"]
+    m = machine_summary(str(tmp_path / "missing"))  # no cpuinfo (macOS, Windows): still a summary
+    assert m["cpu"] and m["logical_cpus"] == os.cpu_count()

@@ -14,15 +14,48 @@ The table is what someone on a small board needs to see what costs what there:
 
 from __future__ import annotations
 
+import os
+import platform
 import threading
 import time
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["StageProfile", "StageRow", "LOOP_THREAD", "WORKER_THREAD"]
+__all__ = ["StageProfile", "StageRow", "LOOP_THREAD", "WORKER_THREAD", "machine_summary"]
 
 LOOP_THREAD = "loop"
 WORKER_THREAD = "worker"
+
+
+def machine_summary(cpuinfo: str = "/proc/cpuinfo") -> dict[str, Any]:
+    """What the figures were measured on: CPU model, logical CPUs, architecture, vector extensions, load.
+
+    The same node costs differently on different CPUs (docs/performance.md measures it on two), so a
+    profile says where it was taken.  The CPU model comes from ``/proc/cpuinfo`` where there is one
+    (Linux; ``model name``, or ``Model`` / ``Hardware`` on ARM boards), else ``platform.processor()``."""
+    info: dict[str, str] = {}
+    try:
+        with open(cpuinfo, encoding="utf-8", errors="replace") as f:
+            for line in f:
+                key, sep, value = line.partition(":")
+                key = key.strip()
+                if sep and key not in info:
+                    info[key] = value.strip()
+    except OSError:
+        pass
+    flags = set(info.get("flags", info.get("Features", "")).split())
+    vector = [x for x in ("avx512f", "avx2", "asimd", "neon", "sve") if x in flags]
+    try:
+        load: list[float] | None = [round(x, 2) for x in os.getloadavg()]
+    except OSError:
+        load = None
+    return {
+        "cpu": info.get("model name") or info.get("Model") or info.get("Hardware") or platform.processor() or "unknown",
+        "logical_cpus": os.cpu_count(),
+        "arch": platform.machine(),
+        "vector": vector,
+        "load_avg": load,
+    }
 
 
 @dataclass(frozen=True)
@@ -51,6 +84,8 @@ class StageProfile:
         self.process_cpu_s = 0.0
         self.wall_s = 0.0
         self.ticks = 0
+        #: :func:`machine_summary` at :meth:`stop` (at the first report if the profile was never stopped)
+        self.machine: dict[str, Any] = {}
 
     # -- recording (hot path: one dict update per stage) --------------------------------------------
 
@@ -80,6 +115,7 @@ class StageProfile:
             self.process_cpu_s = time.process_time() - self._process_t0
             self.wall_s = time.monotonic() - self._wall_t0
         self.ticks = int(ticks)
+        self.machine = machine_summary()
 
     # -- report -------------------------------------------------------------------------------------
 
@@ -105,7 +141,10 @@ class StageProfile:
     def as_dict(self) -> dict[str, Any]:
         wall = max(self.wall_s, 1e-9)
         ticks = max(self.ticks, 1)
+        if not self.machine:
+            self.machine = machine_summary()
         return {
+            "machine": self.machine,
             "wall_s": round(self.wall_s, 3),
             "ticks": self.ticks,
             "process_cpu_s": round(self.process_cpu_s, 4),
@@ -128,9 +167,13 @@ class StageProfile:
         """A markdown table: thread, stage, calls per second, CPU per call, CPU per tick, share of one core."""
         d = self.as_dict()
         wall = max(self.wall_s, 1e-9)
+        m = d["machine"]
+        load = "" if m["load_avg"] is None else f", load {m['load_avg'][0]:g} at the end"
+        vector = f" ({', '.join(m['vector'])})" if m["vector"] else ""
         lines = [
             f"node CPU by stage: {d['ticks']} ticks in {d['wall_s']:.1f} s, process "
             f"{100 * d['process_share_of_one_core']:.1f}% of one core (thread CPU time; waiting excluded)",
+            f"machine: {m['cpu']}{vector}, {m['logical_cpus']} logical CPUs, {m['arch']}{load}",
             "",
             "| thread | stage | calls/s | CPU ms per call | CPU ms per tick | share of one core |",
             "|---|---|---|---|---|---|",
