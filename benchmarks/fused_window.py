@@ -5,14 +5,15 @@ arms' axis-angle to the ``bonedirs-v1`` network input, the OOD prior's features 
 output to quaternions.  After the node's idle gap between windows each numpy step costs about 0.3 ms
 against 0.02-0.06 ms back to back (``benchmarks/cold_call.py``).  This builds, in memory, a copy of a
 model's graph that does all three in the graph (input ``arms_aa (1, T, 6, 3)``; outputs ``hands_quat``,
-``sixd_min_norm``, ``ood_distance``; ``--lean``: only the trace's branch of matrix -> quaternion, with
-``trace_lead`` telling where another branch would be needed), checks it against the numpy path on a
-procedural clip, and times both, back to back and after a 37 ms idle gap, alternating:
+``sixd_min_norm``, ``ood_distance``), in two variants: all four branches of matrix -> quaternion, and a lean
+one with only the trace's branch (``trace_lead`` telling where another branch would be needed).  It checks
+both against the numpy path on a procedural clip and times them, back to back and after a 37 ms idle gap,
+alternating:
 
     python benchmarks/fused_window.py [--model default] [--calls 50]
 
 Measured (docs/performance.md, "The same command on another machine"): about 0.27 ms less per window
-after the gap with the lean quaternion branch (0.13 with all four), the same back to back; not enough for
+after the gap with the lean quaternion branch (0.10-0.14 with all four), the same back to back; not enough for
 the CPU targets and a second implementation of three conversions, so the node keeps the numpy path.
 """
 
@@ -201,7 +202,8 @@ def node_graph_model(model_path: str, side_sign: np.ndarray, ood: Any | None = N
     """The serialized graph of the node's window (the module doc) built from the model file ``model_path``.
 
     ``side_sign``: ``skeleton.arm_input``'s sign of the rest direction per side, shape ``(2, 1)``; ``ood``: the
-    model's :class:`~b2h_robot.model.ood.OodStats` (adds ``arms_input`` and ``ood_distance``), or None.
+    model's :class:`~b2h_robot.model.ood.OodStats` (adds ``ood_distance``), or None; ``lean``: the trace's
+    quaternion branch only, and ``trace_lead``.
     Raises ValueError for a graph this cannot rewrite (no ``arms_6d`` input or ``hands_6d`` output).
     """
     import onnx
