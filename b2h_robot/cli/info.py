@@ -64,13 +64,11 @@ def collect(check: bool = False, extra_models: list | tuple = ()) -> dict:
     if check:
         for rel in out["folders"]["models"]["files"]:
             models[rel] = describe_model(resource_dir("models") / rel)
-    for spec in extra_models:
-        from pathlib import Path
-
+    if extra_models:
         from b2h_robot.model import SHIPPED_MODELS, model_path
-
+    for spec in extra_models:
         path = model_path(spec)
-        if not Path(path).is_file():
+        if not path.is_file():
             names = ", ".join(SHIPPED_MODELS)
             raise FileNotFoundError(f"--model {spec}: no such file (a path, or a shipped model: {names})")
         models[str(spec)] = describe_model(path)
