@@ -181,3 +181,39 @@ def test_finite_aa_to_matrix_is_the_rodrigues_formula_bit_for_bit(scale):
     assert np.array_equal(got, want)
     assert np.array_equal(R.aa_to_matrix(aa), got)
     np.testing.assert_allclose(got, R.quat_to_matrix(R.aa_to_quat(aa)), atol=1e-12)
+
+
+def _awkward_quats(rng, n):
+    """Unit quaternions with w < 0, tiny and near-pi angles, and the identity among random ones."""
+    q = rng.normal(size=(n, 4))
+    q[0] = [0.0, 0.0, 0.0, 1.0]
+    q[1] = [1e-9, -2e-9, 0.0, 1.0]
+    q[2] = [0.3, -0.2, 0.1, -0.9]
+    q[3] = [1.0, 1e-9, 0.0, 1e-12]
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def test_python_float_conversions_agree_with_the_vectorised_hot_path():
+    # the node's per-tick arm path (six rotations) runs these in Python floats: same formulas, same branches
+    rng = np.random.default_rng(7)
+    q = _awkward_quats(rng, 64)
+    aa = np.array(R.unit_quats_to_aa_floats(q.tolist()))
+    np.testing.assert_allclose(aa, R.unit_quat_to_aa(q), rtol=0, atol=1e-14)
+    vecs = np.concatenate([rng.normal(size=(60, 3)) * 1.5, [[0, 0, 0], [1e-8, 0, 0], [0, 3.1, 0.2], [4.0, 0, 0]]])
+    qq = np.array(R.finite_aa_to_quats_floats(vecs.tolist()))
+    np.testing.assert_allclose(qq, R.finite_aa_to_quat(vecs), rtol=0, atol=1e-15)
+    assert (qq[:, 3] >= 0).all()
+
+
+@pytest.mark.parametrize("t", [0.0, 0.25, 0.5, 1.0])
+def test_python_float_slerp_agrees_with_the_vectorised_hot_path(t):
+    rng = np.random.default_rng(11)
+    q0 = _awkward_quats(rng, 64)
+    q1 = _awkward_quats(rng, 64)
+    q1[5] = q0[5]  # the same rotation: the linear branch
+    q1[6] = -q0[6]  # the same rotation with the other sign: the short way round
+    q1[7] = q0[7] + 1e-9  # nearly the same
+    q1 /= np.linalg.norm(q1, axis=-1, keepdims=True)
+    got = np.array(R.unit_quats_slerp_floats(q0.tolist(), q1.tolist(), t))
+    np.testing.assert_allclose(got, R.unit_quat_slerp(q0, q1, t), rtol=0, atol=1e-14)
+    np.testing.assert_allclose(np.linalg.norm(got, axis=-1), 1.0, atol=1e-15)

@@ -52,8 +52,17 @@ from b2h_robot.node.metrics import NodeMetrics
 from b2h_robot.node.profile import LOOP_THREAD, WORKER_THREAD, StageProfile
 from b2h_robot.skeleton.anatomy import named_shape
 from b2h_robot.skeleton.joints import N_ARM, N_HAND
-from b2h_robot.skeleton.rotations import aa_to_quat, finite_aa_to_quat, unit_quat_slerp, unit_quat_to_aa
+from b2h_robot.skeleton.rotations import (
+    aa_to_quat,
+    finite_aa_to_quats_floats,
+    unit_quat_slerp,
+    unit_quat_to_aa,
+    unit_quats_slerp_floats,
+    unit_quats_to_aa_floats,
+)
 from b2h_robot.sources.base import ArmFrame
+
+_isfinite = math.isfinite
 
 __all__ = ["StreamConfig", "StreamingInference", "StreamOutput", "ArmHistory", "HandWindow", "rest_hands"]
 
@@ -192,18 +201,20 @@ class ArmHistory:
         u = np.clip((times - t[i0]) / np.where(dt > 0, dt, 1.0), 0.0, 1.0)
         return unit_quat_slerp(self._q[i0], self._q[i1], u[:, None, None])
 
-    def at(self, t: float) -> np.ndarray:
-        """Quaternions ``(6, 4)`` at one time: ``resample(np.array([t]))[0]`` with scalar arithmetic."""
+    def at(self, t: float) -> list[tuple[float, float, float, float]]:
+        """The six quaternions at one time, as Python floats: ``resample(np.array([t]))[0]`` to float64
+        rounding, with scalar arithmetic (the tick's path: ``rotations.unit_quats_slerp_floats``)."""
         n = self.n
         if n == 0:
             raise RuntimeError("ArmHistory.at() with no samples")
         if n == 1:
-            return self._q[0]
+            return [tuple(q) for q in self._q[0].tolist()]
         i1 = min(max(int(self._t[:n].searchsorted(t, side="right")), 1), n - 1)
-        t0 = float(self._t[i1 - 1])
-        dt = float(self._t[i1]) - t0
+        t0, t1 = self._t[i1 - 1 : i1 + 1].tolist()
+        dt = t1 - t0
         u = min(max((t - t0) / (dt if dt > 0 else 1.0), 0.0), 1.0)
-        return unit_quat_slerp(self._q[i1 - 1], self._q[i1], u)
+        q0, q1 = self._q[i1 - 1 : i1 + 1].tolist()
+        return unit_quats_slerp_floats(q0, q1, u)
 
 
 class HandWindow:
@@ -416,7 +427,9 @@ class StreamingInference:
         arms = np.asarray(frame.arms_aa, dtype=np.float64)
         if arms.shape != (N_ARM, 3):
             return self._reject("bad_shape")
-        if not (np.isfinite(arms).all() and math.isfinite(frame.t_s) and math.isfinite(frame.t_arrival_s)):
+        rows = arms.tolist()  # six rotations: Python floats cost less than numpy calls here
+        if not (all(map(_isfinite, rows[0] + rows[1] + rows[2] + rows[3] + rows[4] + rows[5]))
+                and _isfinite(frame.t_s) and _isfinite(frame.t_arrival_s)):  # fmt: skip
             return self._reject("non_finite")
         est = frame.t_arrival_s - frame.t_s
         if self._offset is None:
@@ -448,7 +461,7 @@ class StreamingInference:
                 self.metrics.inc("gaps_reset")
             elif gap > self.cfg.gap_s:
                 self.metrics.inc("gaps_bridged")
-        h.append(t_node, finite_aa_to_quat(arms))
+        h.append(t_node, finite_aa_to_quats_floats(rows))
         self._last_sender_t = frame.t_s
         self._last_arrival = frame.t_arrival_s
         self._new_since_infer = True
@@ -549,12 +562,9 @@ class StreamingInference:
             hands_q = self._rest_q
         else:
             hands_q = unit_quat_slerp(self._rest_q, self._last_live_q, w)
-        if arms_q is None:
-            hands = unit_quat_to_aa(hands_q)
-        else:  # one conversion for the arms and both hands
-            aa = unit_quat_to_aa(np.concatenate([arms_q, hands_q.reshape(2 * N_HAND, 4)]))
-            self._last_arms = aa[:N_ARM]
-            hands = aa[N_ARM:].reshape(2, N_HAND, 3)
+        hands = unit_quat_to_aa(hands_q)
+        if arms_q is not None:  # six rotations in Python floats (ArmHistory.at)
+            self._last_arms = np.array(unit_quats_to_aa_floats(arms_q))
         self.metrics.observe("blend", self._clock() - t0)
         if stalled:
             status = "stalled"

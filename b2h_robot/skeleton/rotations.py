@@ -19,6 +19,9 @@ Non-finite input raises :class:`ValueError` naming the argument; no function sil
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
+
 import numpy as np
 
 __all__ = [
@@ -42,6 +45,9 @@ __all__ = [
     "unit_quat_slerp",
     "unit_quat_to_aa",
     "finite_aa_to_quat",
+    "unit_quats_to_aa_floats",
+    "finite_aa_to_quats_floats",
+    "unit_quats_slerp_floats",
     "finite_aa_to_matrix",
     "finite_sixd_to_quat",
     "aa_slerp",
@@ -469,3 +475,61 @@ def rotation_angle(m_or_aa: np.ndarray) -> np.ndarray:
         tr = np.clip((np.trace(x, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
         return np.arccos(tr)
     return _norm(x)
+
+
+# -- a few rotations in Python floats (the node's per-tick arm path) ----------------------------------
+#
+# The streaming node converts six arm rotations per datagram and per tick.  On so few values numpy's
+# per-call cost is most of the work, and on some machines a call after the node's idle gap between
+# ticks costs 5 to 20 times a warm one (docs/performance.md, "The same command on another machine");
+# the same formulas in Python floats touch far less code.  They follow the vectorised hot-path
+# functions above operation for operation (same branches, same order of sums); the results agree with
+# them to float64 rounding (the transcendental functions may differ in the last bit between libm and
+# numpy's SIMD kernels), checked in tests/test_rotations.py.
+
+Quat = tuple[float, float, float, float]
+AxisAngle = tuple[float, float, float]
+
+
+def unit_quats_to_aa_floats(qs: Sequence[Sequence[float]]) -> list[AxisAngle]:
+    """:func:`unit_quat_to_aa` of a few finite unit quaternions ``(x, y, z, w)``, in Python floats."""
+    out = []
+    for x, y, z, w in qs:
+        if w < 0:
+            x, y, z, w = -x, -y, -z, -w
+        s = math.sqrt(x * x + y * y + z * z)
+        k = 2.0 / max(w, _EPS) if s < 1e-6 else 2.0 * math.atan2(s, w) / s
+        out.append((x * k, y * k, z * k))
+    return out
+
+
+def finite_aa_to_quats_floats(aas: Sequence[Sequence[float]]) -> list[Quat]:
+    """:func:`finite_aa_to_quat` of a few finite axis-angles, in Python floats (``w >= 0``)."""
+    out = []
+    for x, y, z in aas:
+        theta = math.sqrt(x * x + y * y + z * z)
+        half = theta / 2.0
+        k = 0.5 - theta**2 / 48.0 if theta < 1e-6 else math.sin(half) / theta
+        q = (x * k, y * k, z * k, math.cos(half))
+        out.append((-q[0], -q[1], -q[2], -q[3]) if q[3] < 0 else q)
+    return out
+
+
+def unit_quats_slerp_floats(q0s: Sequence[Sequence[float]], q1s: Sequence[Sequence[float]], t: float) -> list[Quat]:
+    """:func:`unit_quat_slerp` of a few pairs of finite unit quaternions at one ``t``, in Python floats."""
+    out = []
+    for (a0, a1, a2, a3), (b0, b1, b2, b3) in zip(q0s, q1s, strict=True):
+        dot = a0 * b0 + a1 * b1 + a2 * b2 + a3 * b3
+        if dot < 0:
+            b0, b1, b2, b3, dot = -b0, -b1, -b2, -b3, -dot
+        omega = math.acos(min(dot, 1.0))
+        so = math.sin(omega)
+        if so < 1e-6:
+            w0, w1 = 1.0 - t, t
+        else:
+            w0, w1 = math.sin((1.0 - t) * omega) / so, math.sin(t * omega) / so
+        o0, o1, o2, o3 = w0 * a0 + w1 * b0, w0 * a1 + w1 * b1, w0 * a2 + w1 * b2, w0 * a3 + w1 * b3
+        n = math.sqrt(o0 * o0 + o1 * o1 + o2 * o2 + o3 * o3)
+        o0, o1, o2, o3 = o0 / n, o1 / n, o2 / n, o3 / n
+        out.append((-o0, -o1, -o2, -o3) if o3 < 0 else (o0, o1, o2, o3))
+    return out

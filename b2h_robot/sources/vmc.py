@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from b2h_robot.common.uri import parse_host_port, parse_uri
-from b2h_robot.skeleton.rotations import quat_conjugate, quat_multiply, unit_quat_to_aa
+from b2h_robot.skeleton.rotations import quat_conjugate, quat_multiply, unit_quat_to_aa, unit_quats_to_aa_floats
 from b2h_robot.sources.base import ArmFrame
 from b2h_robot.sources.osc import OscBundle, OscError, OscMessage, decode_packet, message_layout
 from b2h_robot.sources.udp_socket import DEFAULT_MAX_DATAGRAM_BYTES, UdpSource
@@ -118,12 +118,15 @@ class _BundleLayout:
 
     def __init__(self, data: bytes, variable: np.ndarray, actions: tuple) -> None:
         self.size = len(data)
-        self.mask = np.where(variable, 0, 0xFF).astype(np.uint8)
-        self.template = (np.frombuffer(data, np.uint8) & self.mask).tobytes()
+        # the datagram as one integer with its variable bytes masked out: one Python big-integer AND
+        # and compare per datagram (after the node's idle gap between ticks it costs about half of
+        # the same test in numpy, docs/performance.md)
+        self.mask = int.from_bytes(np.where(variable, 0, 0xFF).astype(np.uint8).tobytes(), "little")
+        self.template = int.from_bytes(data, "little") & self.mask
         self.actions = actions
 
     def matches(self, data: bytes) -> bool:
-        return len(data) == self.size and (np.frombuffer(data, np.uint8) & self.mask).tobytes() == self.template
+        return len(data) == self.size and int.from_bytes(data, "little") & self.mask == self.template
 
     @classmethod
     def learn(cls, data: bytes) -> _BundleLayout | None:
@@ -427,14 +430,21 @@ class VmcSource(UdpSource):
             self._calib_requested = False
             self.capture_calibration()
         latest = self._latest
-        L = np.array([latest.get(b, _IDENTITY_T) for b in ARM_BONES]) * _UNITY_TO_CANONICAL
         if self.calibration is None:  # P = R = identity: P (L R^-1) P^-1 is L itself
-            local = L
+            # six rotations: Python floats cost less than numpy calls here (rotations.unit_quats_to_aa_floats);
+            # Unity -> canonical flips y and z; finite and non-zero by construction: normalise, convert
+            unit = []
+            for b in ARM_BONES:
+                x, y, z, w = latest.get(b, _IDENTITY_T)
+                n = math.sqrt(x * x + y * y + z * z + w * w)
+                unit.append((x / n, -y / n, -z / n, w / n))
+            arms_aa = np.array(unit_quats_to_aa_floats(unit))
         else:  # the product is linear in L, so its length does not matter before the normalisation below
+            L = np.array([latest.get(b, _IDENTITY_T) for b in ARM_BONES]) * _UNITY_TO_CANONICAL
             local = quat_multiply(quat_multiply(self._P, quat_multiply(L, self._R_inv)), self._P_inv)
-        # finite and non-zero by construction: normalise and convert without quat_to_aa's checks
-        local = local / np.sqrt(np.add.reduce(local * local, axis=-1, keepdims=True))
-        self._out.append(ArmFrame(t_s=float(t_s), arms_aa=unit_quat_to_aa(local), t_arrival_s=arrival))
+            local = local / np.sqrt(np.add.reduce(local * local, axis=-1, keepdims=True))
+            arms_aa = unit_quat_to_aa(local)
+        self._out.append(ArmFrame(t_s=float(t_s), arms_aa=arms_aa, t_arrival_s=arrival))
         self.counters.accepted += 1
 
 
