@@ -217,3 +217,59 @@ def test_python_float_slerp_agrees_with_the_vectorised_hot_path(t):
     got = np.array(R.unit_quats_slerp_floats(q0.tolist(), q1.tolist(), t))
     np.testing.assert_allclose(got, R.unit_quat_slerp(q0, q1, t), rtol=0, atol=1e-14)
     np.testing.assert_allclose(np.linalg.norm(got, axis=-1), 1.0, atol=1e-15)
+
+
+def _slerp_plain(q0, q1, t):
+    # the formula unit_quat_slerp computes with fewer numpy calls (its code before 2026-12-18)
+    dot = np.add.reduce(q0 * q1, axis=-1, keepdims=True)
+    neg = dot < 0
+    if neg.any():
+        q1 = np.where(neg, -q1, q1)
+        dot = np.abs(dot)
+    omega = np.arccos(np.minimum(dot, 1.0))
+    so = np.sin(omega)
+    lin = so < 1e-6
+    if lin.any():
+        w0 = np.where(lin, 1.0 - t, np.sin((1.0 - t) * omega) / np.where(lin, 1.0, so))
+        w1 = np.where(lin, t, np.sin(t * omega) / np.where(lin, 1.0, so))
+    else:
+        w0 = np.sin((1.0 - t) * omega) / so
+        w1 = np.sin(t * omega) / so
+    out = w0 * q0 + w1 * q1
+    out = out / np.sqrt(np.add.reduce(out * out, axis=-1, keepdims=True))
+    neg = out[..., 3:4] < 0
+    return np.where(neg, -out, out) if neg.any() else out
+
+
+def _quat_to_aa_plain(q):
+    q = np.where(q[..., 3:4] < 0, -q, q)
+    v = q[..., :3]
+    s = np.sqrt(np.add.reduce(v * v, axis=-1, keepdims=True))
+    angle = 2.0 * np.arctan2(s, q[..., 3:4])
+    small = s < 1e-6
+    if not small.any():
+        return v * (angle / s)
+    return v * np.where(small, 2.0 / np.maximum(q[..., 3:4], 1e-8), angle / np.where(small, 1.0, s))
+
+
+@pytest.mark.parametrize("case", ["random", "same_sign", "one_linear", "all_positive_w"])
+def test_hot_path_slerp_and_quat_to_aa_are_the_plain_formulas_bit_for_bit(case):
+    rng = np.random.default_rng(3)
+    q0 = rng.normal(size=(2, 16, 4))
+    q1 = q0 + rng.normal(scale=0.3, size=q0.shape)
+    if case == "one_linear":
+        q1[1, 3] = q0[1, 3]
+    q0 /= np.linalg.norm(q0, axis=-1, keepdims=True)
+    q1 /= np.linalg.norm(q1, axis=-1, keepdims=True)
+    if case in ("same_sign", "all_positive_w"):
+        q1 = np.where(np.sum(q0 * q1, axis=-1, keepdims=True) < 0, -q1, q1)
+    if case == "all_positive_w":
+        q0 = np.where(q0[..., 3:4] < 0, -q0, q0)
+    for t in (0.0, 0.3, 0.5, 1.0):
+        assert np.array_equal(R.unit_quat_slerp(q0, q1, t), _slerp_plain(q0, q1, t))
+    ta = rng.uniform(size=(2, 1, 1))
+    assert np.array_equal(R.unit_quat_slerp(q0, q1, ta), _slerp_plain(q0, q1, ta))
+    qs = np.concatenate([q0, [[[0.0, 0.0, 0.0, 1.0]] * 16]]) if case == "one_linear" else q0
+    assert np.array_equal(R.unit_quat_to_aa(qs), _quat_to_aa_plain(qs))
+    assert R.unit_quat_slerp(q0[:0], q1[:0], 0.5).shape == (0, 16, 4)
+    assert R.unit_quat_to_aa(q0[:0]).shape == (0, 16, 3)

@@ -522,18 +522,19 @@ class StreamingInference:
         return True
 
     def _blended(self, t: float) -> np.ndarray:
-        out = None
-        keep_from = 0
-        for i, (win, start) in enumerate(self._windows):
-            q = win.at(t)
-            alpha = min(1.0, (self._tick - start + 1) / self.cfg.blend_ticks)
-            if out is None or alpha >= 1.0:
-                out = q
-                if alpha >= 1.0:
-                    keep_from = i
-            else:
-                out = unit_quat_slerp(out, q, alpha)
-        del self._windows[:keep_from]
+        # the newest window that has faded in fully replaces all before it: start from it (the older
+        # windows are dropped unread), then slerp each newer one in by its weight
+        wins = self._windows
+        tick, b = self._tick, self.cfg.blend_ticks
+        first = 0
+        for i in range(len(wins) - 1, 0, -1):
+            if (tick - wins[i][1] + 1) / b >= 1.0:
+                first = i
+                break
+        del wins[:first]
+        out = wins[0][0].at(t)
+        for win, start in wins[1:]:
+            out = unit_quat_slerp(out, win.at(t), (tick - start + 1) / b)
         return out
 
     def tick(self, now: float) -> StreamOutput:

@@ -197,13 +197,16 @@ def quat_to_aa(q: np.ndarray) -> np.ndarray:
 
 def unit_quat_to_aa(q: np.ndarray) -> np.ndarray:
     """:func:`quat_to_aa` of finite unit quaternions, without the checks and the normalisation (hot paths)."""
-    q = np.where(q[..., 3:4] < 0, -q, q)
+    if q.size == 0:
+        return q[..., :3].copy()
+    if q[..., 3].min() < 0:
+        q = np.where(q[..., 3:4] < 0, -q, q)
     v = q[..., :3]
     s = _norm(v, keepdims=True)
     angle = 2.0 * np.arctan2(s, q[..., 3:4])
-    small = s < 1e-6
-    if not small.any():  # np.where(small, ...) picks the second branch everywhere: the same values
+    if s.min() >= 1e-6:  # np.where(small, ...) picks the second branch everywhere: the same values
         return v * (angle / s)
+    small = s < 1e-6
     # angle / sin(angle/2) -> 2 as s -> 0
     scale = np.where(small, 2.0 / np.maximum(q[..., 3:4], _EPS), angle / np.where(small, 1.0, s))
     return v * scale
@@ -442,25 +445,36 @@ def quat_slerp(q0: np.ndarray, q1: np.ndarray, t: np.ndarray | float) -> np.ndar
 
 def unit_quat_slerp(q0: np.ndarray, q1: np.ndarray, t: np.ndarray | float) -> np.ndarray:
     """:func:`quat_slerp` of finite unit quaternions without the checks and normalisation; ``t`` a float
-    or an array that broadcasts against ``q0[..., :1]`` (hot paths)."""
+    or an array that broadcasts against ``q0[..., :1]`` (hot paths).
+
+    Written for few numpy calls (the streaming node runs two or three per tick on 32 rotations, where
+    each call's fixed cost is most of the work): the tests of a branch read one reduction, and for a
+    float ``t`` both weights come from one ``sin``; the same values as the plain formula, bit for bit
+    (tests/test_rotations.py).
+    """
     dot = np.add.reduce(q0 * q1, axis=-1, keepdims=True)  # np.sum, without its per-call overhead
-    neg = dot < 0
-    if neg.any():
+    if dot.size == 0:
+        return q0 * q1
+    if dot.min() < 0:
+        neg = dot < 0
         q1 = np.where(neg, -q1, q1)
         dot = np.abs(dot)
     omega = np.arccos(np.minimum(dot, 1.0))  # np.clip(dot, -1, 1) of finite dot >= 0, bit for bit
     so = np.sin(omega)
-    lin = so < 1e-6
-    if lin.any():
+    if so.min() < 1e-6:
+        lin = so < 1e-6
         w0 = np.where(lin, 1.0 - t, np.sin((1.0 - t) * omega) / np.where(lin, 1.0, so))
         w1 = np.where(lin, t, np.sin(t * omega) / np.where(lin, 1.0, so))
-    else:  # np.where picks the second branch everywhere: the same values
-        w0 = np.sin((1.0 - t) * omega) / so
-        w1 = np.sin(t * omega) / so
-    out = w0 * q0 + w1 * q1
+        out = w0 * q0 + w1 * q1
+    elif isinstance(t, float):  # np.where picks the second branch everywhere: the same values
+        w = np.sin(omega * np.array([1.0 - t, t])) / so  # (..., 2): both weights in one call
+        out = w[..., :1] * q0 + w[..., 1:] * q1
+    else:
+        out = np.sin((1.0 - t) * omega) / so * q0 + np.sin(t * omega) / so * q1
     out = out / _norm(out, keepdims=True)
-    neg = out[..., 3:4] < 0
-    return np.where(neg, -out, out) if neg.any() else out
+    if out[..., 3].min() < 0:
+        return np.where(out[..., 3:4] < 0, -out, out)
+    return out
 
 
 def aa_slerp(aa0: np.ndarray, aa1: np.ndarray, t: np.ndarray | float) -> np.ndarray:
