@@ -42,7 +42,7 @@ from b2h_robot.resources import resource_path
 from b2h_robot.retarget.kinematics import MjcfHandKinematics, import_mujoco
 from b2h_robot.skeleton.hand import fingertips_from_rotations, hand_fk
 from b2h_robot.skeleton.joints import FINGERS, KEYPOINTS, N_HAND, N_KEYPOINTS
-from b2h_robot.skeleton.rotations import aa_to_matrix, check_finite, frame_from_unit_columns
+from b2h_robot.skeleton.rotations import aa_to_matrix, check_finite, finite_aa_to_matrix, frame_from_unit_columns
 
 #: human keypoint index of each finger's tip and base (MCP; thumb: CMC)
 TIP_KP = {f: KEYPOINTS.index(f"{f}_tip") for f in FINGERS}
@@ -247,7 +247,7 @@ class KeypointRetargeter:
             raise ValueError(f"hand_aa: expected shape ({N_HAND}, 3), got {hand_aa.shape}")
         # one set of rotation matrices for the fingertips (the wrist left out) and the joint-space prior;
         # the same targets as self.targets(hand_fk(hand_aa, side, apply_wrist=False)[0]), to rounding
-        local = aa_to_matrix(hand_aa)
+        local = finite_aa_to_matrix(hand_aa)  # aa_to_matrix without its checks: hand_aa is checked above
         tips = fingertips_from_rotations(local, self.profile.side_index)
         tgt = (self._tips_map @ tips.reshape(-1) + self._tips_offset).reshape(-1, 3)
         return self._solve_frame(tgt, self._init.from_rotations(local) if self._init is not None else None)

@@ -108,10 +108,12 @@ class SafetyStage:
         target = self._count(target)
         step = self._cap * dt
         delta = target - self._last
-        limited = np.clip(delta, -step, step)
-        if np.any(limited != delta):
+        # np.clip, bit for bit (finite values and bounds), without its Python-level dispatch: this runs
+        # every tick for every hand
+        limited = np.minimum(np.maximum(delta, -step), step)
+        if (limited != delta).any():
             self.counters.rate_limited += 1
-        out = np.clip(self._last + limited, self._lo, self._hi)
+        out = np.minimum(np.maximum(self._last + limited, self._lo), self._hi)
         self._last = out
         return out.copy()
 
@@ -120,7 +122,7 @@ class SafetyStage:
         if bad.any():
             self.counters.non_finite += 1
             target = np.where(bad, self._last, target)
-        clipped = np.clip(target, self._lo, self._hi)
-        if np.any(clipped != target):
+        clipped = np.minimum(np.maximum(target, self._lo), self._hi)  # np.clip of finite values, bit for bit
+        if (clipped != target).any():
             self.counters.clamped += 1
         return clipped

@@ -25,8 +25,8 @@ from b2h_robot.skeleton.rotations import (
     aa_to_matrix,
     check_finite,
     euler_to_matrix,
+    finite_matrix_to_euler,
     matrix_to_aa,
-    matrix_to_euler,
 )
 
 _THUMB_ANGLE = np.radians(40.0)  # the thumb's rest direction in the palm plane (see hand.py)
@@ -42,9 +42,12 @@ def _right_frames() -> np.ndarray:
 
 
 _FRAMES = np.stack([-_S @ _right_frames(), _right_frames()])  # (2 sides, 5 fingers, 3, 3)
+_FRAMES_COL = _FRAMES[:, :, None]  # (2, 5, 1, 3, 3): broadcast over a finger's three joints
+_FRAMES_T_COL = np.swapaxes(_FRAMES_COL, -1, -2)  # a view, as np.swapaxes(F) was: the same matmul, bit for bit
 
 #: HAND_JOINTS index of each (finger, joint) pair: (5, 3)
 FINGER_JOINT_INDEX = np.array([[HAND_JOINTS.index(f"{f}{k}") for k in (1, 2, 3)] for f in FINGERS])
+_FINGER_JOINTS_FLAT = FINGER_JOINT_INDEX.reshape(-1)
 
 
 def finger_frames(side: int) -> np.ndarray:
@@ -100,19 +103,20 @@ def decompose_hand(hand_aa: np.ndarray, side: int) -> tuple[np.ndarray, np.ndarr
 
 
 def finger_angles_from_rotations(local_rot: np.ndarray, side: int) -> np.ndarray:
-    """:func:`decompose_hand` from the local rotation matrices ``(..., 16, 3, 3)`` (HAND_JOINTS order).
+    """:func:`decompose_hand` from the finite local rotation matrices ``(..., 16, 3, 3)`` (HAND_JOINTS order;
+    not checked: keypoint retargeting calls this once per tick on matrices made from checked input).
 
     Returns ``(..., 5, 3, 3)``: [finger, joint 1..3, (flex, spread, twist)], radians.
     """
-    return _finger_angles(local_rot[..., FINGER_JOINT_INDEX.reshape(-1), :, :], side)
+    return _finger_angles(local_rot[..., _FINGER_JOINTS_FLAT, :, :], side)
 
 
 def _finger_angles(m: np.ndarray, side: int) -> np.ndarray:
-    """Anatomical angles ``(..., 5, 3, 3)`` of the finger joints' matrices ``(..., 15, 3, 3)`` (FINGER_JOINT_INDEX)."""
+    """Anatomical angles ``(..., 5, 3, 3)`` of the finite finger joints' matrices ``(..., 15, 3, 3)``
+    (FINGER_JOINT_INDEX order)."""
     m = m.reshape(m.shape[:-3] + (5, 3, 3, 3))
-    F = _FRAMES[side][:, None]
-    local = np.swapaxes(F, -1, -2) @ m @ F
-    return matrix_to_euler(local, "ZYX")
+    local = _FRAMES_T_COL[side] @ m @ _FRAMES_COL[side]
+    return finite_matrix_to_euler(local, "ZYX")
 
 
 # -- the relaxed hand --------------------------------------------------------------------------------

@@ -49,6 +49,7 @@ __all__ = [
     "finite_aa_to_quats_floats",
     "unit_quats_slerp_floats",
     "finite_aa_to_matrix",
+    "finite_matrix_to_euler",
     "finite_sixd_to_quat",
     "aa_slerp",
     "rotation_angle",
@@ -398,6 +399,12 @@ def matrix_to_euler(m: np.ndarray, order: str) -> np.ndarray:
     order = order.upper()
     if len(order) != 3 or len(set(order)) != 3 or set(order) - set("XYZ"):
         raise ValueError(f"order: expected a permutation of 'XYZ', got {order!r}")
+    return finite_matrix_to_euler(m, order)
+
+
+def finite_matrix_to_euler(m: np.ndarray, order: str) -> np.ndarray:
+    """:func:`matrix_to_euler` of a finite float64 ``(..., 3, 3)`` array and an upper-case order, unchecked
+    (hot paths: the keypoint retargeting's joint-space prior, once per tick)."""
     i, j, k = ("XYZ".index(c) for c in order)
     # parity of the permutation decides the sign pattern
     sign = 1.0 if (j - i) % 3 == 1 else -1.0
