@@ -195,10 +195,11 @@ class ArmHistory:
         t = self._t[:n]
         if n == 1:
             return np.broadcast_to(self._q[0], (len(times), N_ARM, 4)).copy()
-        i1 = np.clip(np.searchsorted(t, times, side="right"), 1, n - 1)
+        # np.clip as minimum/maximum (bit for bit on these finite values, without its dispatch)
+        i1 = np.minimum(np.maximum(np.searchsorted(t, times, side="right"), 1), n - 1)
         i0 = i1 - 1
         dt = t[i1] - t[i0]
-        u = np.clip((times - t[i0]) / np.where(dt > 0, dt, 1.0), 0.0, 1.0)
+        u = np.minimum(np.maximum((times - t[i0]) / np.where(dt > 0, dt, 1.0), 0.0), 1.0)
         return unit_quat_slerp(self._q[i0], self._q[i1], u[:, None, None])
 
     def at(self, t: float) -> list[tuple[float, float, float, float]]:
@@ -371,6 +372,7 @@ class StreamingInference:
         self._last_tick_now: float | None = None
         self._stalled = True
         self._window_offsets = np.arange(self.W, dtype=np.float64) - (self.W - 1)
+        self._window_offsets_s = self._window_offsets / self.fps  # the window's frame times before its end
         # the window frames a tick can read: from one before W - 1 - L (float rounding) to the end
         self.first_frame = max(0, self.W - 2 - self.cfg.lookahead_frames)
         self._frames = slice(self.first_frame, self.W)
@@ -490,7 +492,7 @@ class StreamingInference:
         prof = self.profile
         c0 = prof.clock() if prof is not None else 0.0
         t0 = self._clock()
-        times = h.t_last + self._window_offsets / self.fps
+        times = h.t_last + self._window_offsets_s
         arms_aa = unit_quat_to_aa(h.resample(times))
         t1 = self._clock()
         # frames before the first sample repeat it (warm-up): the OOD prior judges the real ones
