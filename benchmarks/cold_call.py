@@ -6,7 +6,9 @@ spin loop that touches almost no memory), each the median thread CPU time of one
 
 - the node's network call (each model's streaming window, its last ``L + 2`` output frames);
 - a one-node onnxruntime graph (``Relu`` on 192 x 32 floats): the fixed cost of ``InferenceSession.run``;
-- a numpy add of 6 144 floats: a single small numpy call.
+- a numpy add of 6 144 floats: a single small numpy call;
+- six quaternions to axis-angle with numpy and in Python floats (the node's per-datagram arm conversion);
+- a numpy sum over 4 MB of float32: reading as much memory as the default network's weights.
 
     python benchmarks/cold_call.py [--gap-ms 37] [--calls 60] [--models default,small]
 
@@ -79,6 +81,14 @@ def main(argv: list[str] | None = None) -> int:
     calls["onnxruntime run of one Relu node"] = lambda: sess.run(None, {"x": xr})
     b = np.ones(6144)
     calls["numpy add of 6 144 floats"] = lambda: b + b
+    from b2h_robot.skeleton.rotations import unit_quat_to_aa, unit_quats_to_aa_floats
+
+    q6 = np.tile([0.1, 0.2, 0.3, 0.9], (6, 1)) / np.linalg.norm([0.1, 0.2, 0.3, 0.9])
+    q6_floats = [tuple(r) for r in q6.tolist()]
+    calls["six quaternions to axis-angle, numpy"] = lambda: unit_quat_to_aa(q6)
+    calls["six quaternions to axis-angle, Python floats"] = lambda: unit_quats_to_aa_floats(q6_floats)
+    w4 = np.ones(1 << 20, np.float32)
+    calls["numpy sum of 4 MB of float32 (a network's weights)"] = w4.sum
     for fn in calls.values():  # warm up
         for _ in range(20):
             fn()
