@@ -8,9 +8,10 @@ the median thread CPU time of one call:
   ``VmcSource.poll`` over a real loopback socket (the datagram is sent before the gap);
 - ``stream push``: that frame admitted by ``StreamingInference.push``;
 - ``stream tick``: the tick's pose (``StreamingInference.tick``: arm slerp, window read, blend, the prior's ease);
-- ``leap step``: LEAP keypoint retargeting with the safety stage (``HandPipeline.step``; needs MuJoCo).
-
-Windows are computed between the timed calls (synchronously), one per two ticks as in the node.
+- ``leap step``: LEAP keypoint retargeting with the safety stage (``HandPipeline.step``; needs MuJoCo);
+- ``window``: one window after the tick (``StreamingInference.infer_if_due``, synchronous here: the resample,
+  the generator's conversions, the network and the prior; the node runs the generator on its worker thread),
+  one per two ticks as in the node.
 ``--bare-loop`` measures the floor instead: a loop that only waits on the socket and receives the sender's
 datagrams, without and with twenty small numpy calls per wake-up (CPU per datagram).
 ``--compare DIR`` runs the same measurement on the b2h_robot of another checkout (e.g. a ``git worktree``
@@ -35,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
-STAGES = ("vmc poll", "stream push", "stream tick", "leap step")
+STAGES = ("vmc poll", "stream push", "stream tick", "leap step", "window")
 
 
 def measure(gap_s: float, ticks: int, warmup: int = 150) -> dict[str, float]:
@@ -75,10 +76,13 @@ def measure(gap_s: float, ticks: int, warmup: int = 150) -> dict[str, float]:
             if leap is not None:
                 leap.step(out.hands_aa, k / 60.0)
             c4 = clock()
-            stream.infer_if_due()  # synchronous, outside the timed calls
+            inferred = stream.infer_if_due()  # synchronous
+            c5 = clock()
             if k >= warmup and frames:
-                for s, dt in zip(STAGES, (c1 - c0, c2 - c1, c3 - c2, c4 - c3), strict=True):
+                for s, dt in zip(STAGES[:4], (c1 - c0, c2 - c1, c3 - c2, c4 - c3), strict=True):
                     acc[s].append(dt)
+                if inferred:
+                    acc["window"].append(c5 - c4)
     finally:
         src.close()
         tx.close()

@@ -160,3 +160,17 @@ def test_non_finite_arms_are_still_rejected():
     for name in arm_input.names():
         with pytest.raises(ValueError, match=r"aa: 1 non-finite value\(s\)"):
             arm_input.arms_to_input(arms, name)
+
+
+@pytest.mark.parametrize("scale", [0.0, 1e-5, 0.5, 3.0])
+def test_input_from_quaternions_is_the_axis_angle_input(scale):
+    # the streaming node's window arrives as unit quaternions: the same input to float32 rounding
+    from b2h_robot.skeleton.rotations import aa_to_quat
+
+    rng = np.random.default_rng(12)
+    arms = rng.normal(0, scale, (32, 6, 3))
+    for name in (arm_input.BONEDIRS, arm_input.LOCAL6D):
+        got = arm_input.finite_arm_quats_to_input(aa_to_quat(arms), name)
+        want = arm_input.finite_arms_to_input(arms, name)
+        assert got.dtype == np.float32 and got.shape == want.shape
+        np.testing.assert_allclose(got, want, rtol=0, atol=2e-7)

@@ -331,3 +331,30 @@ def test_streaming_window_call_equals_the_checked_public_steps():
         g.predict_window_quat(np.zeros((w, 6, 3)), slice(w, w))
     with pytest.raises(TypeError, match="frames: expected a slice"):
         g.predict_window_quat(np.zeros((w, 6, 3)), np.arange(w - 6, w))
+
+
+def test_streaming_window_call_takes_the_resampled_quaternions():
+    """quats=True (the node's resampled window) gives the axis-angle call's hands and unfamiliarity to float32
+    rounding of the network input; wrong shapes and non-unit quaternions are clear errors."""
+    from b2h_robot.skeleton.rotations import aa_to_quat
+
+    g = HandGenerator()
+    g = g.with_window(g.stream_window_frames)
+    w = g.window_frames
+    rng = np.random.default_rng(5)
+    for scale in (0.0, 0.3, 2.0):
+        arms = rng.normal(0, scale, (w, 6, 3))
+        q_aa, u_aa = g.predict_window_quat(arms, slice(w - 6, w), ood_from=0)
+        q_q, u_q = g.predict_window_quat(aa_to_quat(arms), slice(w - 6, w), ood_from=0, quats=True)
+        np.testing.assert_allclose(q_q, q_aa, atol=1e-5)
+        assert (u_aa is None) == (u_q is None)
+        if u_aa is not None:
+            assert abs(u_q - u_aa) <= 1e-5
+    with pytest.raises(ValueError, match=r"arms_aa: expected shape \(T, 6, 4\) unit quaternions"):
+        g.predict_window_quat(np.zeros((w, 6, 3)), slice(w - 6, w), quats=True)
+    with pytest.raises(ValueError, match="expected unit quaternions"):
+        g.predict_window_quat(np.full((w, 6, 4), 0.6), slice(w - 6, w), quats=True)
+    bad = np.tile([0.0, 0.0, 0.0, 1.0], (w, 6, 1))
+    bad[2, 3, 0] = np.nan
+    with pytest.raises(ValueError, match=r"arms_aa: 1 non-finite value\(s\)"):
+        g.predict_window_quat(bad, slice(w - 6, w), quats=True)

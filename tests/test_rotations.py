@@ -273,3 +273,12 @@ def test_hot_path_slerp_and_quat_to_aa_are_the_plain_formulas_bit_for_bit(case):
     assert np.array_equal(R.unit_quat_to_aa(qs), _quat_to_aa_plain(qs))
     assert R.unit_quat_slerp(q0[:0], q1[:0], 0.5).shape == (0, 16, 4)
     assert R.unit_quat_to_aa(q0[:0]).shape == (0, 16, 3)
+
+
+def test_unit_quaternion_matrix_by_products_is_quat_to_matrix():
+    rng = np.random.default_rng(9)
+    q = _awkward_quats(rng, 200).reshape(50, 4, 4)
+    got = R.finite_unit_quat_to_matrix(q)
+    assert got.shape == (50, 4, 3, 3)
+    np.testing.assert_allclose(got, R.quat_to_matrix(q), rtol=0, atol=2e-15)
+    np.testing.assert_allclose(got @ np.swapaxes(got, -1, -2), np.broadcast_to(np.eye(3), got.shape), atol=1e-14)

@@ -275,13 +275,16 @@ class HandGenerator:
         *,
         ood_from: int | None = None,
         account: Callable[[str, float], None] | None = None,
+        quats: bool = False,
     ) -> tuple[np.ndarray, float | None]:
         """The streaming node's window: :meth:`predict_frames` as unit quaternions ``(n, 2, 16, 4)`` float64.
 
         ``frames`` a slice ending at the window's end: only those frames leave the network (computed as
         such when the graph can, :attr:`crops_output`).  With ``ood_from`` (see :meth:`predict_frames_ood`)
         also the window's unfamiliarity (None without ``b2h.ood``).  ``account(stage, cpu_s)``, if given, is
-        told the thread CPU time of each part (``b2h-robot run --profile``).
+        told the thread CPU time of each part (``b2h-robot run --profile``).  With ``quats=True`` the arms
+        come as unit quaternions ``(W, 6, 4)`` (x, y, z, w; the node's resampled window) and go to the
+        network input without an axis-angle step (the same input to float64 rounding).
         """
         clock = time.thread_time if account is not None else None
         c0 = clock() if clock else 0.0
@@ -293,17 +296,25 @@ class HandGenerator:
         # the checks of _window_input, network_input and predict_6d once, in their order and words;
         # then the unchecked conversions (the same values in fewer numpy calls)
         arms = np.asarray(arms_aa)
+        d = 4 if quats else 3
         if arms.shape[:1] != (w,):
-            raise ValueError(f"arms_aa: expected shape ({w}, {N_ARM}, 3), got {arms.shape}")
+            raise ValueError(f"arms_aa: expected shape ({w}, {N_ARM}, {d}), got {arms.shape}")
         start, stop, step = frames.indices(w)
         if len(range(start, stop, step)) == 0:
             raise ValueError(f"frames: expected a non-empty slice or index array, got {frames!r}")
         arms = np.asarray(arms, dtype=np.float64)
-        if arms.ndim != 3 or arms.shape[1:] != (N_ARM, 3):
-            raise ValueError(f"arms_aa: expected shape (T, {N_ARM}, 3) axis-angle, got {arms.shape}")
+        if arms.ndim != 3 or arms.shape[1:] != (N_ARM, d):
+            what = "unit quaternions" if quats else "axis-angle"
+            raise ValueError(f"arms_aa: expected shape (T, {N_ARM}, {d}) {what}, got {arms.shape}")
         _finite(arms, "arms_aa")
         # finite arms give finite unit bone directions: predict_6d's checks of x hold by construction
-        x = arm_input.finite_arms_to_input(arms, self.arm_input)[None]
+        if quats:
+            dev = float(np.abs(np.add.reduce(arms * arms, axis=-1) - 1.0).max())
+            if dev > 1e-6:
+                raise ValueError(f"arms_aa: expected unit quaternions, a squared norm is off by {dev:.3g}")
+            x = arm_input.finite_arm_quats_to_input(arms, self.arm_input)[None]
+        else:
+            x = arm_input.finite_arms_to_input(arms, self.arm_input)[None]
         c1 = clock() if clock else 0.0
         if stop == w and step == 1:
             y = self._run({md.INPUT_NAME: x}, stop - start)[0]

@@ -72,7 +72,7 @@ class Generator(Protocol):  # what the stream needs of b2h_robot.model.HandGener
     fps: float
 
     def predict_window_quat(
-        self, arms_aa: np.ndarray, frames: slice, *, ood_from: int | None = None, account=None
+        self, arms_aa: np.ndarray, frames: slice, *, ood_from: int | None = None, account=None, quats: bool = False
     ) -> tuple[np.ndarray, float | None]: ...
 
 
@@ -251,12 +251,13 @@ class HandWindow:
         return unit_quat_slerp(self.q[i0], self.q[i0 + 1], u)
 
 
-def window_hands(gen: Generator, arms_aa: np.ndarray, frames: slice, ood_from: int | None,
+def window_hands(gen: Generator, arms_q: np.ndarray, frames: slice, ood_from: int | None,
                  profile: StageProfile | None, thread: str) -> tuple[np.ndarray, float | None]:  # fmt: skip
-    """One window through the generator: hands ``(n, 2, 16, 4)`` quaternions and the unfamiliarity (or None);
-    with a profile, the CPU time of each part is accounted on ``thread``."""
+    """One window of arms ``(W, 6, 4)`` (unit quaternions, as resampled) through the generator: hands
+    ``(n, 2, 16, 4)`` quaternions and the unfamiliarity (or None); with a profile, the CPU time of each part is
+    accounted on ``thread``."""
     account = None if profile is None else (lambda stage, cpu_s: profile.add(thread, stage, cpu_s))
-    return gen.predict_window_quat(arms_aa, frames, ood_from=ood_from, account=account)
+    return gen.predict_window_quat(arms_q, frames, ood_from=ood_from, account=account, quats=True)
 
 
 class _InferenceWorker:
@@ -277,9 +278,9 @@ class _InferenceWorker:
     def busy(self) -> bool:
         return self._busy.is_set()
 
-    def submit(self, t0: float, arms_aa: np.ndarray, tick: int, ood_from: int = 0) -> None:
+    def submit(self, t0: float, arms_q: np.ndarray, tick: int, ood_from: int = 0) -> None:
         self._busy.set()
-        self._jobs.put((t0, arms_aa, tick, ood_from))
+        self._jobs.put((t0, arms_q, tick, ood_from))
 
     def results(self) -> list[tuple]:
         out = []
@@ -298,11 +299,11 @@ class _InferenceWorker:
                 job = self._jobs.get()
                 if job is None:
                     return
-                t0, arms_aa, tick, ood_from = job
+                t0, arms_q, tick, ood_from = job
                 c0 = time.perf_counter()
                 u = None
                 try:
-                    q, u = window_hands(self.gen, arms_aa, self.frames, ood_from if self.ood else None, prof,
+                    q, u = window_hands(self.gen, arms_q, self.frames, ood_from if self.ood else None, prof,
                                         WORKER_THREAD)  # fmt: skip
                     if q.shape[1:] != (2, N_HAND, 4) or not np.isfinite(q).all():
                         q = None
@@ -493,12 +494,12 @@ class StreamingInference:
         c0 = prof.clock() if prof is not None else 0.0
         t0 = self._clock()
         times = h.t_last + self._window_offsets_s
-        arms_aa = unit_quat_to_aa(h.resample(times))
+        arms_q = h.resample(times)  # unit quaternions: the generator takes them without an axis-angle step
         t1 = self._clock()
         # frames before the first sample repeat it (warm-up): the OOD prior judges the real ones
         ood_from = int(np.searchsorted(times, h.t_first - 1e-9)) if self.ood_on else 0
         if self._worker is not None:
-            self._worker.submit(float(times[0]), arms_aa, self._tick, ood_from)
+            self._worker.submit(float(times[0]), arms_q, self._tick, ood_from)
             self.metrics.observe("resample", t1 - t0)
             if prof is not None:
                 prof.add(LOOP_THREAD, "window resample and hand-off", prof.clock() - c0)
@@ -506,7 +507,7 @@ class StreamingInference:
         if prof is not None:
             prof.add(LOOP_THREAD, "window resample", prof.clock() - c0)
         try:
-            hands_q, u = window_hands(self.gen, arms_aa, self._frames, ood_from if self.ood_on else None, prof,
+            hands_q, u = window_hands(self.gen, arms_q, self._frames, ood_from if self.ood_on else None, prof,
                                       LOOP_THREAD)  # fmt: skip
         except ValueError:
             self.metrics.inc("model_errors")

@@ -29,7 +29,13 @@ from __future__ import annotations
 import numpy as np
 
 from b2h_robot.skeleton.joints import ARM_JOINTS, N_ARM
-from b2h_robot.skeleton.rotations import aa_to_6d, check_finite, finite_aa_to_matrix
+from b2h_robot.skeleton.rotations import (
+    aa_to_6d,
+    check_finite,
+    finite_aa_to_matrix,
+    finite_unit_quat_to_matrix,
+    unit_quat_to_aa,
+)
 
 LOCAL6D = "local6d-v1"
 BONEDIRS = "bonedirs-v1"
@@ -102,8 +108,23 @@ def finite_arms_to_input(arms: np.ndarray, name: str) -> np.ndarray:
     ``(+-1, 0, 0)`` as the first column times the sign)."""
     if name != BONEDIRS:
         return arms_to_input(arms, name)
-    t = arms.shape[0]
-    m = finite_aa_to_matrix(arms).reshape(t, 3, 2, 3, 3)  # (T, joint, side, 3, 3)
+    return _bonedirs_from_matrices(finite_aa_to_matrix(arms))
+
+
+def finite_arm_quats_to_input(arms_q: np.ndarray, name: str) -> np.ndarray:
+    """:func:`finite_arms_to_input` of the same arms as finite unit quaternions ``(T, 6, 4)`` (x, y, z, w), not
+    checked: the streaming node's window, whose resampled arms are quaternions.  ``bonedirs-v1`` straight from
+    the quaternions' matrices (equal to the axis-angle path to float64 rounding); other representations
+    through axis-angle."""
+    if name != BONEDIRS:
+        return arms_to_input(unit_quat_to_aa(arms_q), name)
+    return _bonedirs_from_matrices(finite_unit_quat_to_matrix(arms_q))
+
+
+def _bonedirs_from_matrices(mats: np.ndarray) -> np.ndarray:
+    """``bonedirs-v1`` ``(T, 12)`` float32 of the arms' local rotation matrices ``(T, 6, 3, 3)``."""
+    t = mats.shape[0]
+    m = mats.reshape(t, 3, 2, 3, 3)  # (T, joint, side, 3, 3)
     bones = np.empty((t, 2, 2, 3, 3))  # (T, bone, side, 3, 3)
     upper = np.matmul(m[:, 0], m[:, 1], out=bones[:, 0])  # upper-arm orientation in the torso frame
     np.matmul(upper, m[:, 2], out=bones[:, 1])  # the forearm's

@@ -49,6 +49,7 @@ __all__ = [
     "finite_aa_to_quats_floats",
     "unit_quats_slerp_floats",
     "finite_aa_to_matrix",
+    "finite_unit_quat_to_matrix",
     "finite_matrix_to_euler",
     "finite_sixd_to_quat",
     "aa_slerp",
@@ -93,6 +94,26 @@ def aa_to_matrix(aa: np.ndarray) -> np.ndarray:
 _SKEW_AT = np.array([1, 2, 3, 5, 6, 7])
 _SKEW_OF = np.array([2, 1, 2, 0, 1, 0])
 _SKEW_SIGN = np.array([-1.0, 1.0, 1.0, -1.0, -1.0, 1.0])
+
+
+# R = c + outer(q, q).flat @ _QQ_TO_M for a unit quaternion (x, y, z, w): each entry of the rotation matrix is
+# 1 (diagonal) plus two of the products q_a q_b with factors +-2
+_QQ_TO_M = np.zeros((16, 9))
+for _e, _terms in enumerate([((-2, 1, 1), (-2, 2, 2)), ((2, 0, 1), (-2, 2, 3)), ((2, 0, 2), (2, 1, 3)),
+                             ((2, 0, 1), (2, 2, 3)), ((-2, 0, 0), (-2, 2, 2)), ((2, 1, 2), (-2, 0, 3)),
+                             ((2, 0, 2), (-2, 1, 3)), ((2, 1, 2), (2, 0, 3)), ((-2, 0, 0), (-2, 1, 1))]):  # fmt: skip
+    for _k, _a, _b in _terms:
+        _QQ_TO_M[4 * _a + _b, _e] += _k
+_EYE_FLAT = np.eye(3).reshape(9)
+del _e, _terms, _k, _a, _b
+
+
+def finite_unit_quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """:func:`quat_to_matrix` of finite unit quaternions ``(..., 4)``, without the checks and the normalisation
+    (hot paths: the streaming node's window input): the matrix entries as one constant linear map of the
+    products ``q_a q_b``, in four numpy calls; equal to :func:`quat_to_matrix` to float64 rounding (tests)."""
+    qq = (q[..., :, None] * q[..., None, :]).reshape(-1, 16)
+    return (qq @ _QQ_TO_M + _EYE_FLAT).reshape(q.shape[:-1] + (3, 3))
 
 
 def finite_aa_to_matrix(aa: np.ndarray) -> np.ndarray:
