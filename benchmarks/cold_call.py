@@ -8,6 +8,7 @@ spin loop that touches almost no memory), each the median thread CPU time of one
 - a one-node onnxruntime graph (``Relu`` on 192 x 32 floats): the fixed cost of ``InferenceSession.run``;
 - a numpy add of 6 144 floats: a single small numpy call;
 - six quaternions to axis-angle with numpy and in Python floats (the node's per-datagram arm conversion);
+- a window's arms from quaternions to matrices through axis-angle, and by quaternion products (its input);
 - a numpy sum over 4 MB of float32: reading as much memory as the default network's weights.
 
     python benchmarks/cold_call.py [--gap-ms 37] [--calls 60] [--models default,small]
@@ -87,6 +88,12 @@ def main(argv: list[str] | None = None) -> int:
     q6_floats = [tuple(r) for r in q6.tolist()]
     calls["six quaternions to axis-angle, numpy"] = lambda: unit_quat_to_aa(q6)
     calls["six quaternions to axis-angle, Python floats"] = lambda: unit_quats_to_aa_floats(q6_floats)
+    from b2h_robot.skeleton.rotations import finite_aa_to_matrix, finite_unit_quat_to_matrix
+
+    qw = np.random.default_rng(0).normal(size=(32, 6, 4))
+    qw /= np.linalg.norm(qw, axis=-1, keepdims=True)
+    calls["window's 32 x 6 quaternions to matrices, via axis-angle"] = lambda: finite_aa_to_matrix(unit_quat_to_aa(qw))
+    calls["the same by quaternion products"] = lambda: finite_unit_quat_to_matrix(qw)
     w4 = np.ones(1 << 20, np.float32)
     calls["numpy sum of 4 MB of float32 (a network's weights)"] = w4.sum
     for fn in calls.values():  # warm up
