@@ -284,7 +284,7 @@ class HandGenerator:
         also the window's unfamiliarity (None without ``b2h.ood``).  ``account(stage, cpu_s)``, if given, is
         told the thread CPU time of each part (``b2h-robot run --profile``).  With ``quats=True`` the arms
         come as unit quaternions ``(W, 6, 4)`` (x, y, z, w; the node's resampled window) and go to the
-        network input without an axis-angle step (the same input to float64 rounding).
+        network input without an axis-angle step (the same network input to float32 rounding).
         """
         clock = time.thread_time if account is not None else None
         c0 = clock() if clock else 0.0
