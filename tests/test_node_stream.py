@@ -280,3 +280,34 @@ def test_partial_window_conversion_matches_full_window_predict(random_gen, looka
         assert worst < 1e-5, worst
         assert live > 100 and new.metrics.counters["inferences"] == ref.metrics.counters["inferences"] > 50
         assert new.metrics.counters["gaps_reset"] == 1 and new.metrics.counters["clock_resets"] == 1
+
+
+def test_worker_stops_promptly_with_a_window_still_queued():
+    """A window handed over just before the node stops (queued behind the one running) must not keep the
+    worker waiting: stop() returns at once and the thread ends (it used to wait out its 2 s join)."""
+    import threading
+    import time
+
+    from b2h_robot.node.stream import _InferenceWorker
+
+    running = threading.Event()
+    release = threading.Event()
+
+    class SlowGenerator:
+        window_frames, fps = 4, 30.0
+
+        def predict_window_quat(self, arms, frames, *, ood_from=None, account=None, quats=False):
+            running.set()
+            release.wait(5.0)
+            return np.tile([0.0, 0.0, 0.0, 1.0], (2, 2, 16, 1)), None
+
+    worker = _InferenceWorker(SlowGenerator(), slice(2, 4))
+    arms = np.tile([0.0, 0.0, 0.0, 1.0], (4, 6, 1))
+    worker.submit(0.0, arms, 0)
+    assert running.wait(5.0)
+    worker._jobs.put_nowait((0.1, arms, 1, 0))  # the next window, queued while the first still runs
+    threading.Timer(0.05, release.set).start()
+    t0 = time.monotonic()
+    worker.stop()
+    assert time.monotonic() - t0 < 1.0
+    assert not worker._thread.is_alive()

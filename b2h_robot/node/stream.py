@@ -316,10 +316,17 @@ class _InferenceWorker:
                 prof.thread_stop(WORKER_THREAD)
 
     def stop(self) -> None:
-        try:
-            self._jobs.put_nowait(None)
-        except queue.Full:
-            pass
+        # the stop sentinel must get into the queue: a job still waiting there (handed over just before the
+        # node stopped) is dropped, else the worker would take that job and then wait forever for another
+        while True:
+            try:
+                self._jobs.put_nowait(None)
+                break
+            except queue.Full:
+                try:
+                    self._jobs.get_nowait()
+                except queue.Empty:
+                    pass
         self._thread.join(timeout=2.0)
 
 
