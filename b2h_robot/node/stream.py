@@ -379,8 +379,8 @@ class StreamingInference:
         self._last_arms = np.zeros((N_ARM, 3))
         self._last_tick_now: float | None = None
         self._stalled = True
-        self._window_offsets = np.arange(self.W, dtype=np.float64) - (self.W - 1)
-        self._window_offsets_s = self._window_offsets / self.fps  # the window's frame times before its end
+        # the window's frame times before its end (seconds)
+        self._window_offsets_s = (np.arange(self.W, dtype=np.float64) - (self.W - 1)) / self.fps
         # the window frames a tick can read: from one before W - 1 - L (float rounding) to the end
         self.first_frame = max(0, self.W - 2 - self.cfg.lookahead_frames)
         self._frames = slice(self.first_frame, self.W)

@@ -43,7 +43,7 @@ def _right_frames() -> np.ndarray:
 
 _FRAMES = np.stack([-_S @ _right_frames(), _right_frames()])  # (2 sides, 5 fingers, 3, 3)
 _FRAMES_COL = _FRAMES[:, :, None]  # (2, 5, 1, 3, 3): broadcast over a finger's three joints
-_FRAMES_T_COL = np.swapaxes(_FRAMES_COL, -1, -2)  # a view, as np.swapaxes(F) was: the same matmul, bit for bit
+_FRAMES_T_COL = np.swapaxes(_FRAMES_COL, -1, -2)  # a view (not a contiguous copy): the same matmul bits
 
 #: HAND_JOINTS index of each (finger, joint) pair: (5, 3)
 FINGER_JOINT_INDEX = np.array([[HAND_JOINTS.index(f"{f}{k}") for k in (1, 2, 3)] for f in FINGERS])
@@ -84,10 +84,9 @@ def compose_hand(
     if twist_rad is not None:
         twist = np.broadcast_to(check_finite(twist_rad, "twist_rad"), flex.shape)
     local = euler_to_matrix(np.stack([flex, spread, twist], axis=-1), "ZYX")  # (..., 5, 3, 3, 3)
-    F = _FRAMES[side][:, None]  # (5, 1, 3, 3)
-    mats = F @ local @ np.swapaxes(F, -1, -2)
+    mats = _FRAMES_COL[side] @ local @ _FRAMES_T_COL[side]
     out = np.zeros(batch + (N_HAND, 3))
-    out[..., FINGER_JOINT_INDEX.reshape(-1), :] = matrix_to_aa(mats).reshape(batch + (15, 3))
+    out[..., _FINGER_JOINTS_FLAT, :] = matrix_to_aa(mats).reshape(batch + (15, 3))
     if wrist_aa is not None:
         out[..., 0, :] = check_finite(wrist_aa, "wrist_aa")
     return out
@@ -98,7 +97,7 @@ def decompose_hand(hand_aa: np.ndarray, side: int) -> tuple[np.ndarray, np.ndarr
     hand_aa = check_finite(hand_aa, "hand_aa")
     if hand_aa.shape[-2:] != (N_HAND, 3):
         raise ValueError(f"hand_aa: expected shape (..., {N_HAND}, 3), got {hand_aa.shape}")
-    e = _finger_angles(aa_to_matrix(hand_aa[..., FINGER_JOINT_INDEX.reshape(-1), :]), side)
+    e = _finger_angles(aa_to_matrix(hand_aa[..., _FINGER_JOINTS_FLAT, :]), side)
     return e[..., 0], e[..., 1], e[..., 2]
 
 
