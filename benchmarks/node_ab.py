@@ -11,6 +11,9 @@ machine hits both sides alike; the table shows medians and the ratio new / old p
 - ``record_mujoco``: the recorder and ``mujoco:leap_right`` (LEAP retargeting, MuJoCo physics, recording).
 
     python benchmarks/node_ab.py [--old a41ece2] [--rounds 3] [--seconds 15] [--configs none,leap,record_mujoco]
+
+``--new-model`` / ``--old-model`` run another ONNX file on one side, ``--new-env NAME=VALUE`` / ``--old-env``
+set an environment variable for one side only (e.g. ``--old HEAD --new-env ...``: one setting, same code).
 """
 
 from __future__ import annotations
@@ -39,8 +42,9 @@ def old_tree(rev: str, tmp: Path) -> Path:
     return path
 
 
-def run_side(tree: Path, config: str, seconds: float, tmp: Path, model: str | None = None) -> dict:
-    env = dict(os.environ, PYTHONPATH=str(tree), MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+def run_side(tree: Path, config: str, seconds: float, tmp: Path, model: str | None = None,
+             extra_env: dict[str, str] | None = None) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(tree), MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"), **(extra_env or {}))
     cmd = [sys.executable, str(HERE / "node_ab_run.py"), "--config", config, "--seconds", str(seconds),
            "--sender", str(HERE / "node_sender.py"), "--tmp", str(tmp)]  # fmt: skip
     if model:
@@ -61,9 +65,19 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--tmp", type=Path, default=Path("/tmp"))
     p.add_argument("--old-model", default=None, help="ONNX model for the old side (default: its shipped one)")
     p.add_argument("--new-model", default=None, help="ONNX model for this tree (default: its shipped one)")
+    p.add_argument("--new-env", action="append", default=[], metavar="NAME=VALUE",
+                   help="an environment variable for this tree's side only (repeatable)")
+    p.add_argument("--old-env", action="append", default=[], metavar="NAME=VALUE",
+                   help="an environment variable for the old side only (repeatable)")
     p.add_argument("--json", action="store_true")
     a = p.parse_args(argv)
     models = {"old": a.old_model, "new": a.new_model}
+    envs = {}
+    for side, items in (("old", a.old_env), ("new", a.new_env)):
+        bad = [x for x in items if "=" not in x or not x.split("=", 1)[0]]
+        if bad:
+            p.error(f"--{side}-env takes NAME=VALUE, got {bad[0]!r}")
+        envs[side] = dict(x.split("=", 1) for x in items)
     configs = [c for c in a.configs.split(",") if c]
     old = old_tree(a.old, a.tmp)
     sides = {"old": old, "new": ROOT}
@@ -72,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
     for r in range(a.rounds):
         for c in configs:
             for side in (("old", "new") if r % 2 == 0 else ("new", "old")):
-                res = run_side(sides[side], c, a.seconds, a.tmp, models[side])
+                res = run_side(sides[side], c, a.seconds, a.tmp, models[side], envs[side])
                 if "error" in res:
                     print(f"{side} {c}: {res['error']}", file=sys.stderr)
                     return 1

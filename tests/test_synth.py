@@ -464,3 +464,42 @@ def test_corpus_stats_script_tabulates_a_corpus(tmp_path, capsys):
     assert 0.0 < s["finger_speed_p50_deg_s"] < s["finger_speed_p90_deg_s"]
     with pytest.raises(SystemExit):
         mod.main(["--set", "no-equals-sign"])
+
+
+def test_shape_strength_range_randomises_only_that_field():
+    from b2h_robot.synth.styles import SHAPE_STRENGTH_RANGE
+
+    default = sample_styles(8, seed=2)
+    assert sample_styles(8, seed=2, shape_strength=SHAPE_STRENGTH_RANGE) == default
+    wide = sample_styles(8, seed=2, shape_strength=(0.0, 0.1))
+    assert all(0.0 <= s.shape_strength <= 0.1 for s in wide)
+    assert [dataclasses.replace(s, shape_strength=0.5) for s in wide] == [
+        dataclasses.replace(s, shape_strength=0.5) for s in default
+    ]
+    for bad in ((0.5, 0.2), (-0.1, 0.5), (0.2, 1.5), (0.0, float("nan"))):
+        with pytest.raises(ValueError, match="shape_strength"):
+            sample_styles(2, seed=0, shape_strength=bad)
+
+
+def test_zero_shape_strength_keeps_gesture_hands_nearer_relaxed():
+    style = STYLES[1]
+    spread = {}
+    for strength in (0.0, 0.65):
+        clip = generate_clip(dataclasses.replace(style, shape_strength=strength), 40.0, seed=1)
+        flex = _flex_deg(clip)  # (T, 2, 5, 3) degrees
+        spread[strength] = float(np.abs(flex - np.median(flex, axis=0)).mean())
+    assert spread[0.0] < 0.8 * spread[0.65], spread
+
+
+def test_cli_synth_shape_strength(tmp_path, capsys):
+    from b2h_robot.cli.main import main
+
+    out = tmp_path / "corpus"
+    args = ["synth", "--speakers", "2", "--minutes", "0.5", "--seed", "7", "--out", str(out), "--quiet"]
+    assert main(args + ["--shape-strength", "0,0.2"]) == 0
+    summary = json.loads((out / "corpus.json").read_text())
+    assert summary["shape_strength_range"] == [0.0, 0.2]
+    assert all(0.0 <= s["style"]["shape_strength"] <= 0.2 for s in summary["speakers"].values())
+    with pytest.raises(SystemExit):
+        main(args + ["--shape-strength", "0.7,0.1"])
+    assert "0 <= LO <= HI <= 1" in capsys.readouterr().err

@@ -51,9 +51,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "spliced into some rests (hands stay procedural); the default corpus reads no external data",
     )
     p.add_argument(
+        "--shape-strength", type=_strength_range, default=None, metavar="LO,HI",
+        help="range of the speakers' gesture shape strength, how far gesture hand shapes leave the relaxed "
+        "hand (default 0.35,0.65); e.g. 0,0.7 randomises it down to speakers whose hands hardly move",
+    )
+    p.add_argument(
         "--idle-share", type=float, default=0.5,
         help="with --idle-arms: fraction of rests (of at least 1.5 s) that get recorded arms (default 0.5)",
     )
+
+
+def _strength_range(s: str) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in s.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LO,HI (two numbers), got {s!r}") from None
+    if not 0.0 <= lo <= hi <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected 0 <= LO <= HI <= 1, got {s!r}")
+    return lo, hi
 
 
 def run(args: argparse.Namespace) -> int:
@@ -69,8 +84,9 @@ def run(args: argparse.Namespace) -> int:
         except (ClipFormatError, ValueError) as e:
             print(f"b2h-robot synth: --idle-arms: {e}", file=sys.stderr)
             return 2
+    extra = {} if args.shape_strength is None else {"shape_strength": args.shape_strength}
     summary = write_corpus(
-        args.out, args.speakers, args.minutes, args.seed, show_progress=not args.quiet, idle_pool=pool
+        args.out, args.speakers, args.minutes, args.seed, show_progress=not args.quiet, idle_pool=pool, **extra
     )
     print(
         f"wrote {summary['n_clips']} clips, {summary['total_hours']:.2f} h "

@@ -22,7 +22,7 @@ from b2h_robot.synth.generator import (
     generate_clip,
 )
 from b2h_robot.synth.idle import IdlePool
-from b2h_robot.synth.styles import SpeakerStyle, sample_styles
+from b2h_robot.synth.styles import SHAPE_STRENGTH_RANGE, SpeakerStyle, sample_styles
 
 
 def write_corpus(
@@ -34,12 +34,15 @@ def write_corpus(
     styles: Sequence[SpeakerStyle] | None = None,
     show_progress: bool = True,
     idle_pool: IdlePool | None = None,
+    shape_strength: tuple[float, float] = SHAPE_STRENGTH_RANGE,
 ) -> dict[str, Any]:
     """Generate ``minutes`` per speaker for ``n_speakers`` speakers into ``out_dir``; returns the summary.
 
     The summary (also written as ``corpus.json``) lists every speaker's style and clips and the
     generation time.  ``idle_pool``: recorded idle arms spliced into some rests (see
     :func:`b2h_robot.synth.generator.splice_idle`); without it nothing external is read.
+    ``shape_strength``: the range of the speakers' gesture shape strength (:func:`sample_styles`; ignored with
+    ``styles``).
     """
     if n_speakers < 1:
         raise ValueError(f"n_speakers: expected at least 1, got {n_speakers}")
@@ -47,7 +50,8 @@ def write_corpus(
         raise ValueError(f"minutes: expected a positive number, got {minutes!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    styles = list(styles) if styles is not None else sample_styles(n_speakers, seed)
+    styles_given = styles is not None
+    styles = list(styles) if styles is not None else sample_styles(n_speakers, seed, shape_strength=shape_strength)
     if len(styles) != n_speakers:
         raise ValueError(f"styles: expected {n_speakers} styles, got {len(styles)}")
     jobs = []
@@ -92,6 +96,7 @@ def write_corpus(
             k: round(float(n) / max(total_frames, 1), 4) for k, n in zip(KIND_LABELS, kind_frames, strict=True)
         },
         "idle_arms": None if idle_pool is None else idle_pool.describe(),
+        "shape_strength_range": None if styles_given else [float(v) for v in shape_strength],
         "speakers": speakers,
     }
     (out / "corpus.json").write_text(json.dumps(summary, indent=2))

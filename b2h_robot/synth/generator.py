@@ -166,7 +166,8 @@ class _Speaker:
         h[:15] += self.s.finger_tension_deg * (h[:15] > 3.0) + self.rng.normal(0.0, jitter_deg, 15)
         h[15:] = h[15:] * self.s.spread_scale + self.rng.normal(0.0, 1.5, 5)
         if strength is None:
-            strength = float(np.clip(self.s.shape_strength * self.rng.uniform(0.75, 1.25), 0.2, 1.0))
+            # (the default speakers' 0.35-0.65 never reach below 0.26 here: the floor of 0 changes nothing for them)
+            strength = float(np.clip(self.s.shape_strength * self.rng.uniform(0.75, 1.25), 0.0, 1.0))
         if strength < 1.0:
             h = self.relaxed + strength * (h - self.relaxed)
         return clamp_hand_params(h)

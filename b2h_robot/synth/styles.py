@@ -108,8 +108,17 @@ class SpeakerStyle:
         return cls(**d)
 
 
-def sample_styles(n: int, seed: int) -> list[SpeakerStyle]:
+#: the default range of the speakers' ``shape_strength`` (how far gesture shapes leave the relaxed hand)
+SHAPE_STRENGTH_RANGE = (0.35, 0.65)
+
+
+def sample_styles(n: int, seed: int, *, shape_strength: tuple[float, float] = SHAPE_STRENGTH_RANGE,
+                  ) -> list[SpeakerStyle]:  # fmt: skip
     """``n`` varied speaker styles, deterministic under ``seed``.
+
+    ``shape_strength = (lo, hi)``: the range the speakers' ``shape_strength`` is drawn from (uniform; the
+    default 0.35-0.65). A wider range down to 0 randomises how closely the hands follow the gestures
+    (speakers whose hands hardly leave the relaxed hand); the same seed draws every other field alike.
 
     Handedness and rest pose are dealt round-robin from shuffled orders so that a handful of speakers
     already covers every handedness and every rest pose; the continuous parameters are drawn.
@@ -123,6 +132,9 @@ def sample_styles(n: int, seed: int) -> list[SpeakerStyle]:
     """
     if n < 1:
         raise ValueError(f"n: expected at least 1 speaker, got {n}")
+    lo, hi = (float(v) for v in shape_strength)
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 <= lo <= hi <= 1.0):
+        raise ValueError(f"shape_strength: expected a range 0 <= lo <= hi <= 1, got {shape_strength!r}")
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x5EED]))
     hands = list(rng.permutation(HANDEDNESS))
     rests = list(rng.permutation(REST_POSES))
@@ -165,7 +177,7 @@ def sample_styles(n: int, seed: int) -> list[SpeakerStyle]:
                 shrug_prob=float(np.round(rng.uniform(0.05, 0.3), 3)),
                 sway_deg=float(np.round(rng.uniform(0.6, 2.0), 3)),
                 tempo_var=float(np.round(rng.uniform(0.08, 0.22), 3)),
-                shape_strength=float(np.round(rng.uniform(0.35, 0.65), 3)),
+                shape_strength=float(np.round(rng.uniform(lo, hi), 3)),
                 hand_smooth_s=float(np.round(rng.uniform(0.08, 0.16), 3)),
                 sympathy=float(np.round(rng.uniform(0.08, 0.2), 3)),
             )
