@@ -13,7 +13,8 @@ machine hits both sides alike; the table shows medians and the ratio new / old p
     python benchmarks/node_ab.py [--old a41ece2] [--rounds 3] [--seconds 15] [--configs none,leap,record_mujoco]
 
 ``--new-model`` / ``--old-model`` run another ONNX file on one side, ``--new-env NAME=VALUE`` / ``--old-env``
-set an environment variable for one side only (e.g. ``--old HEAD --new-env ...``: one setting, same code).
+set an environment variable for one side only (e.g. ``--old HEAD --new-env ...``: one setting, same code),
+``--new-stream KEY=VALUE`` a ``[stream]`` setting of this tree's side (``--new-stream speculate=true``).
 """
 
 from __future__ import annotations
@@ -43,12 +44,14 @@ def old_tree(rev: str, tmp: Path) -> Path:
 
 
 def run_side(tree: Path, config: str, seconds: float, tmp: Path, model: str | None = None,
-             extra_env: dict[str, str] | None = None) -> dict:
+             extra_env: dict[str, str] | None = None, stream: list[str] | None = None) -> dict:
     env = dict(os.environ, PYTHONPATH=str(tree), MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"), **(extra_env or {}))
     cmd = [sys.executable, str(HERE / "node_ab_run.py"), "--config", config, "--seconds", str(seconds),
            "--sender", str(HERE / "node_sender.py"), "--tmp", str(tmp)]  # fmt: skip
     if model:
         cmd += ["--model", str(Path(model).resolve())]
+    for item in stream or []:
+        cmd += ["--stream", item]
     r = subprocess.run(cmd, cwd=str(tree), env=env, capture_output=True, text=True, timeout=seconds + 120)
     try:
         return json.loads(r.stdout.strip().splitlines()[-1])
@@ -69,6 +72,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="an environment variable for this tree's side only (repeatable)")
     p.add_argument("--old-env", action="append", default=[], metavar="NAME=VALUE",
                    help="an environment variable for the old side only (repeatable)")
+    p.add_argument("--new-stream", action="append", default=[], metavar="KEY=VALUE",
+                   help="a [stream] setting for this tree's side (VALUE as JSON, e.g. speculate=true; repeatable)")
     p.add_argument("--json", action="store_true")
     a = p.parse_args(argv)
     models = {"old": a.old_model, "new": a.new_model}
@@ -86,7 +91,8 @@ def main(argv: list[str] | None = None) -> int:
     for r in range(a.rounds):
         for c in configs:
             for side in (("old", "new") if r % 2 == 0 else ("new", "old")):
-                res = run_side(sides[side], c, a.seconds, a.tmp, models[side], envs[side])
+                res = run_side(sides[side], c, a.seconds, a.tmp, models[side], envs[side],
+                               a.new_stream if side == "new" else None)
                 if "error" in res:
                     print(f"{side} {c}: {res['error']}", file=sys.stderr)
                     return 1

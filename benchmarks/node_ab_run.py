@@ -41,6 +41,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sender", required=True, help="path of node_sender.py")
     p.add_argument("--tmp", default="/tmp")
     p.add_argument("--model", default=None, help="ONNX model instead of the tree's shipped one")
+    p.add_argument("--stream", action="append", default=[], metavar="KEY=VALUE",
+                   help="a [stream] setting instead of its default (VALUE as JSON: true, 4, ...; repeatable)")
     a = p.parse_args(argv)
 
     import numpy as np
@@ -61,6 +63,17 @@ def main(argv: list[str] | None = None) -> int:
     setup_logging("warning", "text")
     uris, probe_hand = CONFIGS[a.config]
     cfg = load_config(None)
+    if a.stream:
+        import dataclasses
+
+        over = {}
+        for item in a.stream:
+            key, _, value = item.partition("=")
+            try:
+                over[key] = json.loads(value)
+            except json.JSONDecodeError:
+                over[key] = value
+        cfg.stream = dataclasses.replace(cfg.stream, **over)
     gen = HandGenerator(a.model)
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind(("127.0.0.1", 0))
@@ -71,21 +84,25 @@ def main(argv: list[str] | None = None) -> int:
     gen_cpu = [0.0]
     # the generator the stream runs (its window may be shorter); the method its worker calls per window
     if hasattr(stream.gen, "predict_window_quat"):
-        method = "predict_window_quat"
+        methods = ["predict_window_quat"] + (["predict_windows_quat"] if hasattr(stream.gen, "predict_windows_quat")
+                                             else [])  # fmt: skip
     elif getattr(stream, "ood_on", False):
-        method = "predict_frames_ood"
+        methods = ["predict_frames_ood"]
     else:
-        method = "predict_frames"
-    predict = getattr(stream.gen, method)
+        methods = ["predict_frames"]
 
-    def timed_predict(*args, **kw):
-        c = time.thread_time()
-        try:
-            return predict(*args, **kw)
-        finally:
-            gen_cpu[0] += time.thread_time() - c
+    def timed(predict):
+        def timed_predict(*args, **kw):
+            c = time.thread_time()
+            try:
+                return predict(*args, **kw)
+            finally:
+                gen_cpu[0] += time.thread_time() - c
 
-    setattr(stream.gen, method, timed_predict)
+        return timed_predict
+
+    for method in methods:
+        setattr(stream.gen, method, timed(getattr(stream.gen, method)))
     sinks = []
     for u in uris:
         sk = make_sink(u.format(tmp=a.tmp, pid=os.getpid()))

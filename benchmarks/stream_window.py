@@ -90,6 +90,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--infer-every", default="0", metavar="K[,K...]",
                    help="comma list of stream.infer_every_ticks values to stream with (0 = the node's default, "
                         "one window per model frame; 4 = one per two model frames at 60 Hz)")
+    p.add_argument("--speculate", default="off", metavar="off|on|off,on",
+                   help="stream with [stream] speculate off, on, or both (each window of the list)")
     p.add_argument("--data", nargs="+", default=None, help="held-out clips/folders (default: procedural speakers)")
     p.add_argument("--clips", type=int, default=3)
     p.add_argument("--seconds", type=float, default=30.0)
@@ -123,10 +125,13 @@ def main(argv: list[str] | None = None) -> int:
     gen = HandGenerator(a.model)
     windows = [int(w) for w in a.windows.split(",")]
     everys = [int(k) for k in a.infer_every.split(",")]
-    variants = [(w, k) for w in windows for k in everys]
+    specs = a.speculate.split(",")
+    if not specs or any(x not in ("off", "on") for x in specs):
+        p.error(f"--speculate: expected off, on or off,on, got {a.speculate!r}")
+    variants = [(w, k, x == "on") for w in windows for k in everys for x in specs]
 
-    def key(w: int, k: int) -> str:
-        return f"W{w}" if k == 0 else f"W{w}k{k}"
+    def key(w: int, k: int, spec: bool = False) -> str:
+        return (f"W{w}" if k == 0 else f"W{w}k{k}") + ("s" if spec else "")
 
     sets = _sets(gen, a.data, a.clips, a.seconds, not a.no_real)
     out: dict = {"model": str(gen.path), "lookahead": a.lookahead, "sets": {}, "model_cpu_ms": {},
@@ -137,8 +142,10 @@ def main(argv: list[str] | None = None) -> int:
         out["model_cpu_ms_node"][w] = round(model_cpu_ms(gen, w, last_frames=a.lookahead + 2), 3)
     for name, clips in sets.items():
         preds = {
-            key(w, k): StreamingPredictor(gen, a.lookahead, config=StreamConfig(window_frames=w, infer_every_ticks=k))
-            for w, k in variants
+            key(w, k, x): StreamingPredictor(
+                gen, a.lookahead, config=StreamConfig(window_frames=w, infer_every_ticks=k, speculate=x)
+            )
+            for w, k, x in variants
         }
         hands = {k: [pr(c.clip.arms) for c in clips] for k, pr in preds.items()}
         cached = {k: iter(v) for k, v in hands.items()}
@@ -158,11 +165,12 @@ def main(argv: list[str] | None = None) -> int:
     print(f"model {out['model']}, lookahead {a.lookahead}, 60 Hz ticks, default stream config")
     for name, res in out["sets"].items():
         print(f"\n{name}: {res['clips']} clips, {res['frames']} frames")
-        print(f"{'W':>4s} {'k':>2s} {'model ms':>9s} {'node ms':>8s} {'error mm':>9s} {'steady':>7s} "
+        print(f"{'W':>4s} {'k':>2s} {'spec':>4s} {'model ms':>9s} {'node ms':>8s} {'error mm':>9s} {'steady':>7s} "
               f"{'speed':>6s} {'jerk':>6s} {'hf %':>6s} {'oor %':>6s}")
-        for w, k in variants:
-            r = res["rows"][key(w, k)]
-            print(f"{w:4d} {k or '-':>2} {out['model_cpu_ms'][w]:9.3f} {out['model_cpu_ms_node'][w]:8.3f} "
+        for w, k, x in variants:
+            r = res["rows"][key(w, k, x)]
+            print(f"{w:4d} {k or '-':>2} {'on' if x else 'off':>4s} "
+                  f"{out['model_cpu_ms'][w]:9.3f} {out['model_cpu_ms_node'][w]:8.3f} "
                   f"{r['mm']:9.3f} {r['steady_mm']:7.3f} {r['speed_ratio']:6.3f} {r['jerk_ratio']:6.3f} "
                   f"{r['high_freq_pct']:6.2f} {r['out_of_range_pct']:6.2f}")
     return 0

@@ -16,6 +16,11 @@ def test_default_and_shipped_configs_load():
         load_config(p)
 
 
+def test_stream_speculate_from_toml():
+    cfg = parse_config({"source": {"uri": "vmc://127.0.0.1:39539"}, "stream": {"speculate": True}}, "my.toml")
+    assert cfg.stream.speculate is True and load_config(None).stream.speculate is False
+
+
 def test_by_name():
     assert load_config("default").path.name == "default.toml"
 
@@ -32,6 +37,7 @@ def test_by_name():
         ({"stream": {"rest_shape": "claw"}}, "rest_shape", "claw"),
         ({"stream": {"max_gap_s": 0.05}}, "max_gap_s", "0.05"),
         ({"stream": {"colour": 1}}, "stream.colour", "1"),
+        ({"stream": {"speculate": "yes"}}, "stream.speculate", "'yes'"),
         ({"sinks": {"uris": ["record:x.npz", 3]}}, "sinks.uris[1]", "3"),
         ({"model": {"mode": "planned"}}, "source.uri", "vmc://"),
         ({"model": {"mode": "dream"}}, "model.mode", "'dream'"),

@@ -305,9 +305,117 @@ def test_worker_stops_promptly_with_a_window_still_queued():
     arms = np.tile([0.0, 0.0, 0.0, 1.0], (4, 6, 1))
     worker.submit(0.0, arms, 0)
     assert running.wait(5.0)
-    worker._jobs.put_nowait((0.1, arms, 1, 0))  # the next window, queued while the first still runs
+    worker._jobs.put_nowait((0.1, arms, 1, 0, None))  # the next window, queued while the first still runs
     threading.Timer(0.05, release.set).start()
     t0 = time.monotonic()
     worker.stop()
     assert time.monotonic() - t0 < 1.0
     assert not worker._thread.is_alive()
+
+
+def test_speculative_pair_extrapolates_each_newest_frame():
+    """For arms turning at a constant rate the extrapolated newest frames are the true ones."""
+    from b2h_robot.node.stream import speculative_pair
+
+    t = np.arange(10) / FPS
+    axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    aa = (0.2 + 1.1 * t)[:, None, None] * axis[None, None, :] * np.ones((1, 6, 1))  # (T, 6, 3), constant rate
+    q = aa_to_quat(aa)
+    pair = speculative_pair(q[:9])
+    assert pair.shape == (2, 9, 6, 4)
+    np.testing.assert_array_equal(pair[0, :-1], q[:8])
+    np.testing.assert_array_equal(pair[1, :-1], q[1:9])
+    np.testing.assert_allclose(pair[0, -1], q[8], atol=1e-12)
+    np.testing.assert_allclose(pair[1, -1], q[9], atol=1e-12)
+
+
+def test_predict_windows_quat_is_each_window_alone(random_gen):
+    g = random_gen
+    w = g.window_frames
+    rng = np.random.default_rng(3)
+    arms = aa_to_quat(motion(np.arange(w + 1) / FPS))
+    pair = np.stack([arms[:w], arms[1:]])
+    frames = slice(w - 6, w)
+    hands, us = g.predict_windows_quat(pair, frames, ood_from=[0, 10])
+    assert hands.shape == (2, 6, 2, 16, 4)
+    for i in range(2):
+        one, _ = g.predict_window_quat(pair[i], frames, ood_from=[0, 10][i], quats=True)
+        np.testing.assert_allclose(hands[i], one, atol=2e-5)  # batch 2 sums in another order (float32)
+    assert us == [None, None]  # the random model carries no b2h.ood
+    with pytest.raises(ValueError, match="arms_q: expected shape"):
+        g.predict_windows_quat(arms[:w], frames)
+    with pytest.raises(ValueError, match="ood_from: expected one start per window"):
+        g.predict_windows_quat(pair, frames, ood_from=[0])
+    bad = pair.copy()
+    bad[1, 3, 2] = rng.normal(size=4)  # not a unit quaternion
+    with pytest.raises(ValueError, match="unit quaternions"):
+        g.predict_windows_quat(bad, frames)
+
+
+def test_speculate_serves_every_other_window_from_the_call_before(gen):
+    """With speculate on, every other due window is the one computed ahead (half the network calls), and
+    the stream stays close to the plain one: the newest arm frame of each window is extrapolated."""
+    calls = {"n": 0}
+
+    class Counting:
+        def __init__(self, g):
+            self._g = g
+
+        def __getattr__(self, name):
+            return getattr(self._g, name)
+
+        def with_window(self, w):
+            return Counting(self._g.with_window(w))
+
+        def predict_window_quat(self, *a, **kw):
+            calls["n"] += 1
+            return self._g.predict_window_quat(*a, **kw)
+
+        def predict_windows_quat(self, *a, **kw):
+            calls["n"] += 1
+            return self._g.predict_windows_quat(*a, **kw)
+
+    times = np.arange(240) / 60.0
+    outs = {}
+    for spec in (False, True):
+        calls["n"] = 0
+        s = StreamingInference(Counting(gen), StreamConfig(speculate=spec), rate_hz=60.0)
+        outs[spec] = run_stream(s, times)
+        c = s.metrics.counters
+        if spec:
+            assert c["speculative_windows"] == pytest.approx(c["inferences"] / 2, abs=2)
+            assert calls["n"] == pytest.approx(c["inferences"] / 2, abs=2)
+            assert c["speculative_missed"] == 0
+        else:
+            assert calls["n"] == c["inferences"] > 100 and c["speculative_windows"] == 0
+    live = [i for i, o in enumerate(outs[False]) if o.status == "ok"]
+    assert len(live) > 150 and all(outs[True][i].status == "ok" for i in live)
+    q0 = np.stack([aa_to_quat(outs[False][i].hands_aa) for i in live])
+    q1 = np.stack([aa_to_quat(outs[True][i].hands_aa) for i in live])
+    diff_deg = np.degrees(2 * np.arccos(np.clip(np.abs(np.sum(q0 * q1, -1)), 0, 1)))
+    assert 0.0 < float(diff_deg.mean()) < 0.1, float(diff_deg.mean())  # 0.010 deg when written
+    assert max_step_deg([outs[True][i] for i in live]) < 1.1 * max_step_deg([outs[False][i] for i in live]) + 0.1
+
+
+def test_speculate_on_the_worker_thread_and_its_limits(gen):
+    import time
+
+    s = StreamingInference(gen, StreamConfig(speculate=True), rate_hz=60.0)
+    s.start_worker()
+    try:
+        t0 = time.monotonic()
+        for k in range(150):
+            now = t0 + k / 60.0
+            while time.monotonic() < now:
+                time.sleep(0.001)
+            s.push(frame(k / 60.0, arrival=now))
+            s.step(now)
+    finally:
+        s.stop_worker()
+    c = s.metrics.counters
+    assert c["model_errors"] == 0 and c["inferences"] > 40
+    assert c["speculative_windows"] >= 0.3 * c["inferences"], dict(c)
+    with pytest.raises(ValueError, match="speculate needs one window per model frame"):
+        StreamingInference(gen, StreamConfig(speculate=True, infer_every_ticks=4), rate_hz=60.0)
+    with pytest.raises(ValueError, match="stream.speculate must be true or false"):
+        StreamingInference(gen, StreamConfig(speculate=1), rate_hz=60.0)

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import copy
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -286,6 +286,38 @@ class HandGenerator:
         come as unit quaternions ``(W, 6, 4)`` (x, y, z, w; the node's resampled window) and go to the
         network input without an axis-angle step (the same network input to float32 rounding).
         """
+        arms = np.asarray(arms_aa)
+        hands_q, us = self._windows_quat(arms[None], frames, None if ood_from is None else [ood_from], account,
+                                         quats, "arms_aa", arms.shape)  # fmt: skip
+        return hands_q[0], (None if us is None else us[0])
+
+    def predict_windows_quat(
+        self,
+        arms_q: np.ndarray,
+        frames: slice,
+        *,
+        ood_from: Sequence[int] | None = None,
+        account: Callable[[str, float], None] | None = None,
+    ) -> tuple[np.ndarray, list[float | None] | None]:
+        """:meth:`predict_window_quat` of B windows of unit quaternions ``(B, W, 6, 4)`` in one network call:
+        hands ``(B, n, 2, 16, 4)`` and one unfamiliarity per window (``ood_from``: one start per window).  The
+        streaming node's speculative windows (``[stream] speculate``) run two windows per call this way; each
+        window's hands are those :meth:`predict_window_quat` gives it, to float32 arithmetic (a batch of two sums in
+        another order: 2e-5 on the quaternions, tested)."""
+        arms = np.asarray(arms_q)
+        if arms.ndim != 4 or arms.shape[0] < 1:
+            w = self.window_frames
+            raise ValueError(f"arms_q: expected shape (B, {w}, {N_ARM}, 4) with B >= 1, got {arms.shape}")
+        if ood_from is not None and len(ood_from) != arms.shape[0]:
+            raise ValueError(f"ood_from: expected one start per window ({arms.shape[0]}), got {len(ood_from)}")
+        return self._windows_quat(arms, frames, ood_from, account, True, "arms_q", arms.shape[1:])
+
+    def _windows_quat(self, arms: np.ndarray, frames: slice, ood_from: Sequence[int] | None,
+                      account: Callable[[str, float], None] | None, quats: bool, name: str,
+                      shown: tuple) -> tuple[np.ndarray, list[float | None] | None]:  # fmt: skip
+        """The checks of _window_input, network_input and predict_6d once, in their order and words, on windows
+        ``arms (B, T, 6, 3 or 4)``; then the unchecked conversions (the same values in fewer numpy calls).
+        ``shown``: the shape the caller's error messages name for one window."""
         clock = time.thread_time if account is not None else None
         c0 = clock() if clock else 0.0
         w = self.window_frames
@@ -293,53 +325,61 @@ class HandGenerator:
             raise TypeError(f"frames: expected a slice of the {w} window frames, got {frames!r}")
         if self.image_dim > 0:  # predict_6d's error: the streaming node has no image features
             raise ValueError(f"image_features: this model needs (B, {w}, {self.image_dim}) features, got None")
-        # the checks of _window_input, network_input and predict_6d once, in their order and words;
-        # then the unchecked conversions (the same values in fewer numpy calls)
-        arms = np.asarray(arms_aa)
         d = 4 if quats else 3
-        if arms.shape[:1] != (w,):
-            raise ValueError(f"arms_aa: expected shape ({w}, {N_ARM}, {d}), got {arms.shape}")
+        if arms.shape[1:2] != (w,):
+            raise ValueError(f"{name}: expected shape ({w}, {N_ARM}, {d}), got {shown}")
         start, stop, step = frames.indices(w)
         if len(range(start, stop, step)) == 0:
             raise ValueError(f"frames: expected a non-empty slice or index array, got {frames!r}")
         arms = np.asarray(arms, dtype=np.float64)
-        if arms.ndim != 3 or arms.shape[1:] != (N_ARM, d):
+        if arms.ndim != 4 or arms.shape[2:] != (N_ARM, d):
             what = "unit quaternions" if quats else "axis-angle"
-            raise ValueError(f"arms_aa: expected shape (T, {N_ARM}, {d}) {what}, got {arms.shape}")
-        _finite(arms, "arms_aa")
+            raise ValueError(f"{name}: expected shape (T, {N_ARM}, {d}) {what}, got {shown}")
+        _finite(arms, name)
         # finite arms give finite unit bone directions: predict_6d's checks of x hold by construction
+        b = arms.shape[0]
+        flat = arms.reshape(b * w, N_ARM, d)
         if quats:
-            dev = float(np.abs(np.add.reduce(arms * arms, axis=-1) - 1.0).max())
+            dev = float(np.abs(np.add.reduce(flat * flat, axis=-1) - 1.0).max())
             if dev > 1e-6:
-                raise ValueError(f"arms_aa: expected unit quaternions, a squared norm is off by {dev:.3g}")
-            x = arm_input.finite_arm_quats_to_input(arms, self.arm_input)[None]
+                raise ValueError(f"{name}: expected unit quaternions, a squared norm is off by {dev:.3g}")
+            x = arm_input.finite_arm_quats_to_input(flat, self.arm_input)
         else:
-            x = arm_input.finite_arms_to_input(arms, self.arm_input)[None]
+            x = arm_input.finite_arms_to_input(flat, self.arm_input)
+        x = x.reshape(b, w, x.shape[-1])
         c1 = clock() if clock else 0.0
         if stop == w and step == 1:
-            y = self._run({md.INPUT_NAME: x}, stop - start)[0]
+            y = self._run({md.INPUT_NAME: x}, stop - start)
         else:
-            y = self._run({md.INPUT_NAME: x}, w)[0][frames]
+            y = self._run({md.INPUT_NAME: x}, w)[:, frames]
         c2 = clock() if clock else 0.0
+        n = y.shape[1]
         if np.isfinite(y).all():
-            hands_q = finite_sixd_to_quat(y.reshape(y.shape[0], 2, N_HAND, 6))
+            hands_q = finite_sixd_to_quat(y.reshape(b * n, 2, N_HAND, 6)).reshape(b, n, 2, N_HAND, 4)
         else:  # network_output_quat's error
-            hands_q = self.network_output_quat(y)
+            hands_q = np.stack([self.network_output_quat(yi) for yi in y])
         c3 = clock() if clock else 0.0
-        u = None
-        if ood_from is not None and self.ood is not None and w - ood_from >= w // 2:
-            xo = x[0, max(0, ood_from) :]
-            if xo.shape[1] == self.ood.channels:
-                u = self.ood.finite_window_unfamiliarity(xo)
-            else:  # the public call's error
-                u = float(self.ood.unfamiliarity(xo[None])[0])
+        us = None
+        if ood_from is not None:
+            us = [self._window_ood(x[i], int(f)) for i, f in enumerate(ood_from)]
         if clock is not None:
             account("model input (arms -> network input)", c1 - c0)
             account("model (network)", c2 - c1)
             account("model output (6D -> quaternions)", c3 - c2)
             if ood_from is not None:
                 account("model input unfamiliarity (OOD prior)", clock() - c3)
-        return hands_q, u
+        return hands_q, us
+
+    def _window_ood(self, x: np.ndarray, ood_from: int) -> float | None:
+        """The unfamiliarity of one window's network input ``x (W, C)`` from frame ``ood_from`` on (None without
+        ``b2h.ood`` or with less than half a window of real input)."""
+        w = self.window_frames
+        if self.ood is None or w - ood_from < w // 2:
+            return None
+        xo = x[max(0, ood_from) :]
+        if xo.shape[1] == self.ood.channels:
+            return self.ood.finite_window_unfamiliarity(xo)
+        return float(self.ood.unfamiliarity(xo[None])[0])  # the public call's error
 
     def window_unfamiliarity(self, x: np.ndarray) -> np.ndarray | None:
         """Unfamiliarity ``(B,)`` of network-input windows ``x (B, window, C)``; None without ``b2h.ood``."""

@@ -23,6 +23,9 @@ Pipeline, all on the node clock (monotonic seconds):
    interpolation from the newest window (computed up to one inference interval earlier; a pose past
    a window's end holds its last frame), so L = 0 is causal.  Only the frames a tick can read
    (``W - 2 - L`` to the window's end) leave the network, as quaternions (``HandGenerator.predict_window_quat``).
+   With ``speculate`` (off by default) each network call also computes the next window, one model frame
+   ahead (both windows' newest arm frame extrapolated, :func:`speculative_pair`), which is taken as computed
+   when it falls due: one call per two windows (docs/node.md, "Speculative windows").
 5. **Blending.** Each new window fades in over ``blend_ticks`` ticks (default max(2, k); slerp from the pose the
    previous windows give to the new window's pose at the same time), so the output never jumps.
 6. **Stall and resume.** With no accepted input for ``stall_timeout_s`` the hands ease to the rest
@@ -75,6 +78,10 @@ class Generator(Protocol):  # what the stream needs of b2h_robot.model.HandGener
         self, arms_aa: np.ndarray, frames: slice, *, ood_from: int | None = None, account=None, quats: bool = False
     ) -> tuple[np.ndarray, float | None]: ...
 
+    def predict_windows_quat(
+        self, arms_q: np.ndarray, frames: slice, *, ood_from=None, account=None
+    ) -> tuple[np.ndarray, list | None]: ...  # only with [stream] speculate
+
 
 #: the generator's window (the shipped model's; a model file states its own)
 MODEL_WINDOW_FRAMES = 64
@@ -97,6 +104,9 @@ class StreamConfig:
     # the window the model runs at (frames); 0 = the model's streaming window (its metadata's
     # b2h.stream_window_frames, else its full window): HandGenerator.with_window
     window_frames: int = 0
+    # every other window computed one model frame ahead, in the same network call as the window before it
+    # (its newest arm frame extrapolated): one call per two windows (docs/node.md, "Speculative windows")
+    speculate: bool = False
 
     def validate(self, window_frames: int = MODEL_WINDOW_FRAMES) -> None:
         def bad(field: str, msg: str) -> ValueError:
@@ -108,8 +118,9 @@ class StreamConfig:
             raise bad("infer_every_ticks", "must be an integer >= 1 (0 = auto)")
         if not isinstance(self.blend_ticks, int) or self.blend_ticks < 0:
             raise bad("blend_ticks", "must be an integer >= 1 (1 = no blending; 0 = auto)")
-        if not isinstance(self.ood_prior, bool):
-            raise bad("ood_prior", "must be true or false")
+        for f in ("ood_prior", "speculate"):
+            if not isinstance(getattr(self, f), bool):
+                raise bad(f, "must be true or false")
         for f in ("stall_timeout_s", "ease_s", "gap_s", "max_gap_s", "clock_resync_s", "ood_smooth_s"):
             v = getattr(self, f)
             if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
@@ -260,6 +271,28 @@ def window_hands(gen: Generator, arms_q: np.ndarray, frames: slice, ood_from: in
     return gen.predict_window_quat(arms_q, frames, ood_from=ood_from, account=account, quats=True)
 
 
+def speculative_pair(arms_q: np.ndarray) -> np.ndarray:
+    """Two windows from a window of arms ``(W, 6, 4)`` (``[stream] speculate``), ``(2, W, 6, 4)``: the window, and
+    the next one (the same frame times one model frame later), each with its newest frame *extrapolated*: the
+    rotation of the two frames before it continued at the same rate (a slerp to twice past the older one).
+    The next window's newest frame has not arrived yet; the window's own is extrapolated as well so that the
+    two kinds of window are alike and the stream does not alternate between them (docs/node.md, "Speculative
+    windows")."""
+    pair = np.empty((2,) + arms_q.shape)
+    pair[0, :-1] = arms_q[:-1]
+    pair[0, -1] = unit_quat_slerp(arms_q[-3], arms_q[-2], 2.0)
+    pair[1, :-1] = arms_q[1:]
+    pair[1, -1] = unit_quat_slerp(arms_q[-2], arms_q[-1], 2.0)
+    return pair
+
+
+def pair_hands(gen: Generator, pair: np.ndarray, frames: slice, ood_from: tuple[int, int] | None,
+               profile: StageProfile | None, thread: str) -> tuple[np.ndarray, list | None]:  # fmt: skip
+    """:func:`window_hands` of a :func:`speculative_pair` in one network call: hands ``(2, n, 2, 16, 4)``."""
+    account = None if profile is None else (lambda stage, cpu_s: profile.add(thread, stage, cpu_s))
+    return gen.predict_windows_quat(pair, frames, ood_from=ood_from, account=account)
+
+
 class _InferenceWorker:
     """One background thread running the model (onnxruntime releases the GIL while it computes)."""
 
@@ -278,9 +311,11 @@ class _InferenceWorker:
     def busy(self) -> bool:
         return self._busy.is_set()
 
-    def submit(self, t0: float, arms_q: np.ndarray, tick: int, ood_from: int = 0) -> None:
+    def submit(self, t0: float, arms_q: np.ndarray, tick: int, ood_from: int = 0,
+               spec_t0: float | None = None) -> None:  # fmt: skip
+        """One window ``(W, 6, 4)``, or with ``spec_t0`` a :func:`speculative_pair` and ``ood_from`` a pair."""
         self._busy.set()
-        self._jobs.put((t0, arms_q, tick, ood_from))
+        self._jobs.put((t0, arms_q, tick, ood_from, spec_t0))
 
     def results(self) -> list[tuple]:
         out = []
@@ -299,17 +334,26 @@ class _InferenceWorker:
                 job = self._jobs.get()
                 if job is None:
                     return
-                t0, arms_q, tick, ood_from = job
+                t0, arms_q, tick, ood_from, spec_t0 = job
                 c0 = time.perf_counter()
-                u = None
+                qs: list = [None] if spec_t0 is None else [None, None]
+                us: list = [None] * len(qs)
                 try:
-                    q, u = window_hands(self.gen, arms_q, self.frames, ood_from if self.ood else None, prof,
-                                        WORKER_THREAD)  # fmt: skip
-                    if q.shape[1:] != (2, N_HAND, 4) or not np.isfinite(q).all():
-                        q = None
+                    if spec_t0 is None:
+                        q, u = window_hands(self.gen, arms_q, self.frames, ood_from if self.ood else None, prof,
+                                            WORKER_THREAD)  # fmt: skip
+                        qs, us = [q], [u]
+                    else:
+                        q, u = pair_hands(self.gen, arms_q, self.frames, ood_from if self.ood else None, prof,
+                                          WORKER_THREAD)  # fmt: skip
+                        qs, us = list(q), (u or [None, None])
+                    qs = [q if q.shape[1:] == (2, N_HAND, 4) and np.isfinite(q).all() else None for q in qs]
                 except Exception:  # noqa: BLE001 - reported as a model error on the loop's thread
-                    q = None
-                self._done.put((t0, q, time.perf_counter() - c0, tick, u))
+                    qs = [None] * len(qs)
+                dt = time.perf_counter() - c0
+                self._done.put((t0, qs[0], dt, tick, us[0], False))
+                if spec_t0 is not None:
+                    self._done.put((spec_t0, qs[1], 0.0, tick, us[1], True))
                 self._busy.clear()
         finally:
             if prof is not None:
@@ -362,6 +406,11 @@ class StreamingInference:
         self.fps = float(generator.fps)
         cfg.validate(self.W)
         self.cfg = cfg.resolved(rate_hz, self.fps)
+        if self.cfg.speculate and abs(self.cfg.infer_every_ticks / rate_hz - 1.0 / self.fps) > 0.25 / self.fps:
+            raise ValueError(
+                f"stream.speculate needs one window per model frame (infer_every_ticks = 0, auto), got "
+                f"infer_every_ticks = {self.cfg.infer_every_ticks} at {rate_hz:g} Hz and a {self.fps:g} fps model"
+            )
         self.metrics = metrics if metrics is not None else NodeMetrics()
         self._clock = clock
         keep_s = self.W / self.fps + 1.0
@@ -386,6 +435,8 @@ class StreamingInference:
         self._frames = slice(self.first_frame, self.W)
         self._worker: _InferenceWorker | None = None
         self._epoch_t0: float | None = None  # windows starting before this belong to a reset history
+        # [stream] speculate: the next window, computed ahead (t0, hands, unfamiliarity), until it is due
+        self._spec: tuple[float, np.ndarray, float | None] | None = None
         # out-of-distribution prior: per-window target, filtered value applied to the live hands
         self.ood_on = bool(self.cfg.ood_prior) and getattr(generator, "ood", None) is not None
         if self.cfg.ood_prior and not self.ood_on:
@@ -414,12 +465,15 @@ class StreamingInference:
     def _collect(self) -> None:
         if self._worker is None:
             return
-        for t0, q, dt, _tick, u in self._worker.results():
+        for t0, q, dt, _tick, u, speculative in self._worker.results():
             if q is None:
                 self.metrics.inc("model_errors")
                 continue
             if self._epoch_t0 is not None and t0 < self._epoch_t0:
                 continue  # computed on a history that has been reset since
+            if speculative:
+                self._spec = (t0, q, u)
+                continue
             if u is not None:
                 self._ood_target = u
             self._windows.append((HandWindow(t0, self.fps, q, self.W), self._tick))
@@ -467,6 +521,7 @@ class StreamingInference:
             if gap > self.cfg.max_gap_s:
                 h.clear()
                 self._windows.clear()
+                self._spec = None
                 self._epoch_t0 = t_node - (self.W - 1) / self.fps
                 self.metrics.inc("gaps_reset")
             elif gap > self.cfg.gap_s:
@@ -505,6 +560,8 @@ class StreamingInference:
         t1 = self._clock()
         # frames before the first sample repeat it (warm-up): the OOD prior judges the real ones
         ood_from = int(np.searchsorted(times, h.t_first - 1e-9)) if self.ood_on else 0
+        if self.cfg.speculate:
+            return self._infer_pair(arms_q, float(times[0]), ood_from, t1 - t0, c0)
         if self._worker is not None:
             self._worker.submit(float(times[0]), arms_q, self._tick, ood_from)
             self.metrics.observe("resample", t1 - t0)
@@ -529,6 +586,57 @@ class StreamingInference:
         self.metrics.inc("inferences")
         self.metrics.observe("resample", t1 - t0)
         self.metrics.observe("infer", t2 - t1)
+        return True
+
+    def _infer_pair(self, arms_q: np.ndarray, t0: float, ood_from: int, resample_s: float, c0: float) -> bool:
+        """:meth:`_infer` with ``[stream] speculate``: the window and the next one, computed ahead, in one call."""
+        prof = self.profile
+        pair = speculative_pair(arms_q)
+        spec_t0 = t0 + 1.0 / self.fps
+        oods = (ood_from, max(0, ood_from - 1))
+        self.metrics.observe("resample", resample_s)
+        if self._worker is not None:
+            self._worker.submit(t0, pair, self._tick, oods, spec_t0)
+            if prof is not None:
+                prof.add(LOOP_THREAD, "window resample and hand-off", prof.clock() - c0)
+            return True
+        if prof is not None:
+            prof.add(LOOP_THREAD, "window resample", prof.clock() - c0)
+        c1 = self._clock()
+        try:
+            hands, us = pair_hands(self.gen, pair, self._frames, oods if self.ood_on else None, prof, LOOP_THREAD)
+        except ValueError:
+            self.metrics.inc("model_errors")
+            return False
+        want = (2, self.W - self.first_frame, 2, N_HAND, 4)
+        if hands.shape != want or not np.isfinite(hands).all():
+            self.metrics.inc("model_errors")
+            return False
+        us = us or [None, None]
+        if us[0] is not None:
+            self._ood_target = us[0]
+        self._windows.append((HandWindow(t0, self.fps, hands[0], self.W), self._tick))
+        self._spec = (spec_t0, hands[1], us[1])
+        self.metrics.inc("inferences")
+        self.metrics.observe("infer", self._clock() - c1)
+        return True
+
+    def _take_speculative(self) -> bool:
+        """Use the window computed ahead if it ends at the newest arm sample (within half a model frame); either
+        way it is spent."""
+        spec, self._spec = self._spec, None
+        if spec is None:
+            return False
+        t0, q, u = spec
+        h = self.history
+        if abs(t0 + (self.W - 1) / self.fps - h.t_last) > 0.5 / self.fps:
+            self.metrics.inc("speculative_missed")
+            return False
+        if u is not None:
+            self._ood_target = u
+        self._windows.append((HandWindow(t0, self.fps, q, self.W), self._tick))
+        self.metrics.inc("inferences")
+        self.metrics.inc("speculative_windows")
         return True
 
     def _blended(self, t: float) -> np.ndarray:
@@ -636,6 +744,10 @@ class StreamingInference:
         """
         if self._stalled or not self._new_since_infer or self._ticks_since_infer < self.cfg.infer_every_ticks:
             return False
+        if self._spec is not None and self.history.n and self._take_speculative():
+            self._ticks_since_infer = 0
+            self._new_since_infer = False
+            return True
         if self._worker is not None and self._worker.busy:
             self.metrics.inc("infer_deferred_busy")
             return False
