@@ -120,3 +120,24 @@ def test_machine_summary_reads_x86_and_arm_cpuinfo(tmp_path):
     assert m["cpu"] == "Raspberry Pi 4 Model B Rev 1.4" and m["vector"] == ["asimd"]
     m = machine_summary(str(tmp_path / "missing"))  # no cpuinfo (macOS, Windows): still a summary
     assert m["cpu"] and m["logical_cpus"] == os.cpu_count()
+
+
+def test_run_with_speculate_from_a_config_file(tmp_path):
+    """``[stream] speculate = true`` in a config file: a paced replay through the worker thread takes about every
+    other window as computed ahead, with no model errors."""
+    from b2h_robot.formats.clip import Clip, save_clip
+
+    t = np.arange(75) / 30.0
+    arms = np.zeros((75, 6, 3))
+    arms[:, 2, 2] = -1.0 + 0.3 * np.sin(2 * t)
+    arms[:, 3, 2] = 1.0 - 0.2 * np.sin(3 * t)
+    clip_path = save_clip(Clip(fps=30.0, arms=arms, hands=np.zeros((75, 2, 16, 3))), tmp_path / "in.npz")
+    cfg = tmp_path / "spec.toml"
+    cfg.write_text(f'[source]\nuri = "replay:{clip_path}"\n[stream]\nspeculate = true\n')
+    metrics = tmp_path / "m.json"
+    r = subprocess.run([sys.executable, "-m", "b2h_robot", "run", "--config", str(cfg), "--metrics-out", str(metrics),
+                        "--log-level", "warning"], capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    c = json.loads(metrics.read_text())["counters"]
+    assert c.get("model_errors", 0) == 0 and c["inferences"] > 40, c
+    assert c["speculative_windows"] >= 0.3 * c["inferences"], c
