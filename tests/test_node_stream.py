@@ -419,3 +419,12 @@ def test_speculate_on_the_worker_thread_and_its_limits(gen):
         StreamingInference(gen, StreamConfig(speculate=True, infer_every_ticks=4), rate_hz=60.0)
     with pytest.raises(ValueError, match="stream.speculate must be true or false"):
         StreamingInference(gen, StreamConfig(speculate=1), rate_hz=60.0)
+
+    class OneWindowOnly:
+        window_frames, fps = gen.window_frames, gen.fps
+
+        def predict_window_quat(self, *a, **kw):
+            return gen.predict_window_quat(*a, **kw)
+
+    with pytest.raises(ValueError, match="batch of windows"):
+        StreamingInference(OneWindowOnly(), StreamConfig(speculate=True), rate_hz=60.0)

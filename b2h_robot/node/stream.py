@@ -406,6 +406,9 @@ class StreamingInference:
         self.fps = float(generator.fps)
         cfg.validate(self.W)
         self.cfg = cfg.resolved(rate_hz, self.fps)
+        if self.cfg.speculate and not callable(getattr(generator, "predict_windows_quat", None)):
+            raise ValueError(f"stream.speculate needs a generator that runs a batch of windows "
+                             f"(predict_windows_quat); {type(generator).__name__} has none")  # fmt: skip
         if self.cfg.speculate and abs(self.cfg.infer_every_ticks / rate_hz - 1.0 / self.fps) > 0.25 / self.fps:
             raise ValueError(
                 f"stream.speculate needs one window per model frame (infer_every_ticks = 0, auto), got "
