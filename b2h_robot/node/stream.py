@@ -262,13 +262,18 @@ class HandWindow:
         return unit_quat_slerp(self.q[i0], self.q[i0 + 1], u)
 
 
-def window_hands(gen: Generator, arms_q: np.ndarray, frames: slice, ood_from: int | None,
-                 profile: StageProfile | None, thread: str) -> tuple[np.ndarray, float | None]:  # fmt: skip
-    """One window of arms ``(W, 6, 4)`` (unit quaternions, as resampled) through the generator: hands
-    ``(n, 2, 16, 4)`` quaternions and the unfamiliarity (or None); with a profile, the CPU time of each part is
-    accounted on ``thread``."""
+def window_hands(gen: Generator, arms_q: np.ndarray, frames: slice, ood_from, profile: StageProfile | None,
+                 thread: str) -> tuple[list[np.ndarray], list[float | None]]:  # fmt: skip
+    """Windows through the generator: one window of arms ``(W, 6, 4)`` (unit quaternions, as resampled, and
+    ``ood_from`` an int or None), or a :func:`speculative_pair` ``(2, W, 6, 4)`` in one network call (``ood_from``
+    a pair or None).  Per window its hands ``(n, 2, 16, 4)`` quaternions and its unfamiliarity (or None); with a
+    profile, the CPU time of each part is accounted on ``thread``."""
     account = None if profile is None else (lambda stage, cpu_s: profile.add(thread, stage, cpu_s))
-    return gen.predict_window_quat(arms_q, frames, ood_from=ood_from, account=account, quats=True)
+    if arms_q.ndim == 3:
+        q, u = gen.predict_window_quat(arms_q, frames, ood_from=ood_from, account=account, quats=True)
+        return [q], [u]
+    hands, us = gen.predict_windows_quat(arms_q, frames, ood_from=ood_from, account=account)
+    return list(hands), (us or [None] * len(hands))
 
 
 def speculative_pair(arms_q: np.ndarray) -> np.ndarray:
@@ -284,13 +289,6 @@ def speculative_pair(arms_q: np.ndarray) -> np.ndarray:
     pair[1, :-1] = arms_q[1:]
     pair[1, -1] = unit_quat_slerp(arms_q[-2], arms_q[-1], 2.0)
     return pair
-
-
-def pair_hands(gen: Generator, pair: np.ndarray, frames: slice, ood_from: tuple[int, int] | None,
-               profile: StageProfile | None, thread: str) -> tuple[np.ndarray, list | None]:  # fmt: skip
-    """:func:`window_hands` of a :func:`speculative_pair` in one network call: hands ``(2, n, 2, 16, 4)``."""
-    account = None if profile is None else (lambda stage, cpu_s: profile.add(thread, stage, cpu_s))
-    return gen.predict_windows_quat(pair, frames, ood_from=ood_from, account=account)
 
 
 class _InferenceWorker:
@@ -339,17 +337,11 @@ class _InferenceWorker:
                 qs: list = [None] if spec_t0 is None else [None, None]
                 us: list = [None] * len(qs)
                 try:
-                    if spec_t0 is None:
-                        q, u = window_hands(self.gen, arms_q, self.frames, ood_from if self.ood else None, prof,
-                                            WORKER_THREAD)  # fmt: skip
-                        qs, us = [q], [u]
-                    else:
-                        q, u = pair_hands(self.gen, arms_q, self.frames, ood_from if self.ood else None, prof,
+                    qs, us = window_hands(self.gen, arms_q, self.frames, ood_from if self.ood else None, prof,
                                           WORKER_THREAD)  # fmt: skip
-                        qs, us = list(q), (u or [None, None])
                     qs = [q if q.shape[1:] == (2, N_HAND, 4) and np.isfinite(q).all() else None for q in qs]
                 except Exception:  # noqa: BLE001 - reported as a model error on the loop's thread
-                    qs = [None] * len(qs)
+                    qs = [None] * len(us)
                 dt = time.perf_counter() - c0
                 self._done.put((t0, qs[0], dt, tick, us[0], False))
                 if spec_t0 is not None:
@@ -477,10 +469,7 @@ class StreamingInference:
             if speculative:
                 self._spec = (t0, q, u)
                 continue
-            if u is not None:
-                self._ood_target = u
-            self._windows.append((HandWindow(t0, self.fps, q, self.W), self._tick))
-            self.metrics.inc("inferences")
+            self._add_window(t0, q, u)
             self.metrics.observe("infer", dt)
 
     # -- input ------------------------------------------------------------------------------------
@@ -563,10 +552,13 @@ class StreamingInference:
         t1 = self._clock()
         # frames before the first sample repeat it (warm-up): the OOD prior judges the real ones
         ood_from = int(np.searchsorted(times, h.t_first - 1e-9)) if self.ood_on else 0
-        if self.cfg.speculate:
-            return self._infer_pair(arms_q, float(times[0]), ood_from, t1 - t0, c0)
+        win_t0 = float(times[0])
+        spec_t0 = None
+        if self.cfg.speculate:  # the window and the next one, computed ahead, in one call
+            arms_q, ood_from = speculative_pair(arms_q), (ood_from, max(0, ood_from - 1))
+            spec_t0 = win_t0 + 1.0 / self.fps
         if self._worker is not None:
-            self._worker.submit(float(times[0]), arms_q, self._tick, ood_from)
+            self._worker.submit(win_t0, arms_q, self._tick, ood_from, spec_t0)
             self.metrics.observe("resample", t1 - t0)
             if prof is not None:
                 prof.add(LOOP_THREAD, "window resample and hand-off", prof.clock() - c0)
@@ -574,55 +566,27 @@ class StreamingInference:
         if prof is not None:
             prof.add(LOOP_THREAD, "window resample", prof.clock() - c0)
         try:
-            hands_q, u = window_hands(self.gen, arms_q, self._frames, ood_from if self.ood_on else None, prof,
-                                      LOOP_THREAD)  # fmt: skip
+            qs, us = window_hands(self.gen, arms_q, self._frames, ood_from if self.ood_on else None, prof, LOOP_THREAD)
         except ValueError:
             self.metrics.inc("model_errors")
             return False
         t2 = self._clock()
-        if hands_q.shape != (self.W - self.first_frame, 2, N_HAND, 4) or not np.isfinite(hands_q).all():
+        if any(q.shape != (self.W - self.first_frame, 2, N_HAND, 4) or not np.isfinite(q).all() for q in qs):
             self.metrics.inc("model_errors")
             return False
-        if u is not None:
-            self._ood_target = u
-        self._windows.append((HandWindow(float(times[0]), self.fps, hands_q, self.W), self._tick))
-        self.metrics.inc("inferences")
+        self._add_window(win_t0, qs[0], us[0])
+        if spec_t0 is not None:
+            self._spec = (spec_t0, qs[1], us[1])
         self.metrics.observe("resample", t1 - t0)
         self.metrics.observe("infer", t2 - t1)
         return True
 
-    def _infer_pair(self, arms_q: np.ndarray, t0: float, ood_from: int, resample_s: float, c0: float) -> bool:
-        """:meth:`_infer` with ``[stream] speculate``: the window and the next one, computed ahead, in one call."""
-        prof = self.profile
-        pair = speculative_pair(arms_q)
-        spec_t0 = t0 + 1.0 / self.fps
-        oods = (ood_from, max(0, ood_from - 1))
-        self.metrics.observe("resample", resample_s)
-        if self._worker is not None:
-            self._worker.submit(t0, pair, self._tick, oods, spec_t0)
-            if prof is not None:
-                prof.add(LOOP_THREAD, "window resample and hand-off", prof.clock() - c0)
-            return True
-        if prof is not None:
-            prof.add(LOOP_THREAD, "window resample", prof.clock() - c0)
-        c1 = self._clock()
-        try:
-            hands, us = pair_hands(self.gen, pair, self._frames, oods if self.ood_on else None, prof, LOOP_THREAD)
-        except ValueError:
-            self.metrics.inc("model_errors")
-            return False
-        want = (2, self.W - self.first_frame, 2, N_HAND, 4)
-        if hands.shape != want or not np.isfinite(hands).all():
-            self.metrics.inc("model_errors")
-            return False
-        us = us or [None, None]
-        if us[0] is not None:
-            self._ood_target = us[0]
-        self._windows.append((HandWindow(t0, self.fps, hands[0], self.W), self._tick))
-        self._spec = (spec_t0, hands[1], us[1])
+    def _add_window(self, t0: float, q: np.ndarray, u: float | None) -> None:
+        """A finished window joins the blend (and its unfamiliarity becomes the prior's target)."""
+        if u is not None:
+            self._ood_target = u
+        self._windows.append((HandWindow(t0, self.fps, q, self.W), self._tick))
         self.metrics.inc("inferences")
-        self.metrics.observe("infer", self._clock() - c1)
-        return True
 
     def _take_speculative(self) -> bool:
         """Use the window computed ahead if it ends at the newest arm sample (within half a model frame); either
@@ -635,10 +599,7 @@ class StreamingInference:
         if abs(t0 + (self.W - 1) / self.fps - h.t_last) > 0.5 / self.fps:
             self.metrics.inc("speculative_missed")
             return False
-        if u is not None:
-            self._ood_target = u
-        self._windows.append((HandWindow(t0, self.fps, q, self.W), self._tick))
-        self.metrics.inc("inferences")
+        self._add_window(t0, q, u)
         self.metrics.inc("speculative_windows")
         return True
 

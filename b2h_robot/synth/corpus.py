@@ -51,7 +51,7 @@ def write_corpus(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     styles_given = styles is not None
-    styles = list(styles) if styles is not None else sample_styles(n_speakers, seed, shape_strength=shape_strength)
+    styles = list(styles) if styles_given else sample_styles(n_speakers, seed, shape_strength=shape_strength)
     if len(styles) != n_speakers:
         raise ValueError(f"styles: expected {n_speakers} styles, got {len(styles)}")
     jobs = []
