@@ -92,6 +92,8 @@ def main(argv: list[str] | None = None) -> int:
                         "one window per model frame; 4 = one per two model frames at 60 Hz)")
     p.add_argument("--speculate", default="off", metavar="off|on|off,on",
                    help="stream with [stream] speculate off, on, or both (each window of the list)")
+    p.add_argument("--blend-ticks", default="0", metavar="B[,B...]",
+                   help="comma list of stream.blend_ticks values (0 = the node's default, max(2, k))")
     p.add_argument("--data", nargs="+", default=None, help="held-out clips/folders (default: procedural speakers)")
     p.add_argument("--clips", type=int, default=3)
     p.add_argument("--seconds", type=float, default=30.0)
@@ -128,10 +130,11 @@ def main(argv: list[str] | None = None) -> int:
     specs = a.speculate.split(",")
     if not specs or any(x not in ("off", "on") for x in specs):
         p.error(f"--speculate: expected off, on or off,on, got {a.speculate!r}")
-    variants = [(w, k, x == "on") for w in windows for k in everys for x in specs]
+    blends = [int(b) for b in a.blend_ticks.split(",")]
+    variants = [(w, k, x == "on", b) for w in windows for k in everys for x in specs for b in blends]
 
-    def key(w: int, k: int, spec: bool = False) -> str:
-        return (f"W{w}" if k == 0 else f"W{w}k{k}") + ("s" if spec else "")
+    def key(w: int, k: int, spec: bool = False, b: int = 0) -> str:
+        return (f"W{w}" if k == 0 else f"W{w}k{k}") + ("s" if spec else "") + (f"b{b}" if b else "")
 
     sets = _sets(gen, a.data, a.clips, a.seconds, not a.no_real)
     out: dict = {"model": str(gen.path), "lookahead": a.lookahead, "sets": {}, "model_cpu_ms": {},
@@ -142,10 +145,11 @@ def main(argv: list[str] | None = None) -> int:
         out["model_cpu_ms_node"][w] = round(model_cpu_ms(gen, w, last_frames=a.lookahead + 2), 3)
     for name, clips in sets.items():
         preds = {
-            key(w, k, x): StreamingPredictor(
-                gen, a.lookahead, config=StreamConfig(window_frames=w, infer_every_ticks=k, speculate=x)
+            key(w, k, x, b): StreamingPredictor(
+                gen, a.lookahead,
+                config=StreamConfig(window_frames=w, infer_every_ticks=k, speculate=x, blend_ticks=b),
             )
-            for w, k, x in variants
+            for w, k, x, b in variants
         }
         hands = {k: [pr(c.clip.arms) for c in clips] for k, pr in preds.items()}
         cached = {k: iter(v) for k, v in hands.items()}
@@ -165,11 +169,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"model {out['model']}, lookahead {a.lookahead}, 60 Hz ticks, default stream config")
     for name, res in out["sets"].items():
         print(f"\n{name}: {res['clips']} clips, {res['frames']} frames")
-        print(f"{'W':>4s} {'k':>2s} {'spec':>4s} {'model ms':>9s} {'node ms':>8s} {'error mm':>9s} {'steady':>7s} "
-              f"{'speed':>6s} {'jerk':>6s} {'hf %':>6s} {'oor %':>6s}")
-        for w, k, x in variants:
-            r = res["rows"][key(w, k, x)]
-            print(f"{w:4d} {k or '-':>2} {'on' if x else 'off':>4s} "
+        print(f"{'W':>4s} {'k':>2s} {'spec':>4s} {'b':>2s} {'model ms':>9s} {'node ms':>8s} {'error mm':>9s} "
+              f"{'steady':>7s} {'speed':>6s} {'jerk':>6s} {'hf %':>6s} {'oor %':>6s}")
+        for w, k, x, b in variants:
+            r = res["rows"][key(w, k, x, b)]
+            print(f"{w:4d} {k or '-':>2} {'on' if x else 'off':>4s} {b or '-':>2} "
                   f"{out['model_cpu_ms'][w]:9.3f} {out['model_cpu_ms_node'][w]:8.3f} "
                   f"{r['mm']:9.3f} {r['steady_mm']:7.3f} {r['speed_ratio']:6.3f} {r['jerk_ratio']:6.3f} "
                   f"{r['high_freq_pct']:6.2f} {r['out_of_range_pct']:6.2f}")

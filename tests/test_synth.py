@@ -503,3 +503,54 @@ def test_cli_synth_shape_strength(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(args + ["--shape-strength", "0.7,0.1"])
     assert "0 <= LO <= HI <= 1" in capsys.readouterr().err
+
+
+def test_lax_share_only_sets_that_field_and_flattens_gesture_hands():
+    default = sample_styles(8, seed=2)
+    lax = sample_styles(8, seed=2, lax_share=1.0)
+    assert all(s.lax_share == 1.0 for s in lax) and all(s.lax_share == 0.0 for s in default)
+    assert [dataclasses.replace(s, lax_share=0.0) for s in lax] == default
+    for bad in (-0.1, 1.5, float("nan")):
+        with pytest.raises(ValueError, match="lax_share"):
+            sample_styles(2, seed=0, lax_share=bad)
+    with pytest.raises(ValueError, match="lax_share"):
+        dataclasses.replace(STYLES[0], lax_share=2.0)
+    # a lax share of 0 is the library's corpus bit for bit
+    style = STYLES[2]
+    base = generate_clip(style, 20.0, seed=3)
+    np.testing.assert_array_equal(generate_clip(dataclasses.replace(style, lax_share=0.0), 20.0, seed=3).hands,
+                                  base.hands)
+    # a share of 1: every shape made at the speaker's strength is the lax flat hand (same draws as asking for
+    # "flat"), whose long fingers are less curled than the speaker's relaxed hand; a shape given its own strength
+    # (pointing, contact poses) stays itself
+    from b2h_robot.synth.generator import _Speaker
+
+    lax_style = dataclasses.replace(style, lax_share=1.0)
+
+    def made(st, name, strength=None):
+        return _Speaker(st, np.random.default_rng(11)).shape(name, strength=strength)
+
+    for name in ("cup", "claw", "open", "pinch"):
+        np.testing.assert_array_equal(made(lax_style, name), made(lax_style, "flat"))
+        assert not np.array_equal(made(style, name), made(lax_style, name))
+    np.testing.assert_array_equal(made(lax_style, "point", 0.9), made(style, "point", 0.9))
+    sp = _Speaker(lax_style, np.random.default_rng(5))
+    long_fingers = slice(3, 15)
+    lax_hands = np.stack([sp.shape("claw") for _ in range(50)])
+    assert lax_hands[:, long_fingers].mean() < sp.relaxed[long_fingers].mean() - 5.0
+    claw = np.stack([_Speaker(style, np.random.default_rng(s)).shape("claw") for s in range(50)])
+    assert lax_hands[:, long_fingers].mean() < claw[:, long_fingers].mean() - 10.0
+
+
+def test_cli_synth_lax_share(tmp_path, capsys):
+    from b2h_robot.cli.main import main
+
+    out = tmp_path / "corpus"
+    args = ["synth", "--speakers", "2", "--minutes", "0.5", "--seed", "7", "--out", str(out), "--quiet"]
+    assert main(args + ["--lax-share", "0.5"]) == 0
+    summary = json.loads((out / "corpus.json").read_text())
+    assert summary["lax_share"] == 0.5
+    assert all(s["style"]["lax_share"] == 0.5 for s in summary["speakers"].values())
+    with pytest.raises(SystemExit):
+        main(args + ["--lax-share", "1.5"])
+    assert "expected a number in [0, 1]" in capsys.readouterr().err

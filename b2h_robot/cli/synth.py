@@ -56,6 +56,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "hand (default 0.35,0.65); e.g. 0,0.7 randomises it down to speakers whose hands hardly move",
     )
     p.add_argument(
+        "--lax-share", type=_share, default=None, metavar="P",
+        help="chance (0-1) that a gesture made at the speaker's shape strength takes the lax flat hand, the most "
+        "frequent hand shape of co-speech gesture, instead of its own shape (default 0: the library's shapes)",
+    )
+    p.add_argument(
         "--idle-share", type=float, default=0.5,
         help="with --idle-arms: fraction of rests (of at least 1.5 s) that get recorded arms (default 0.5)",
     )
@@ -69,6 +74,16 @@ def _strength_range(s: str) -> tuple[float, float]:
     if not 0.0 <= lo <= hi <= 1.0:
         raise argparse.ArgumentTypeError(f"expected 0 <= LO <= HI <= 1, got {s!r}")
     return lo, hi
+
+
+def _share(s: str) -> float:
+    try:
+        v = float(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {s!r}") from None
+    if not 0.0 <= v <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {s!r}")
+    return v
 
 
 def run(args: argparse.Namespace) -> int:
@@ -85,6 +100,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"b2h-robot synth: --idle-arms: {e}", file=sys.stderr)
             return 2
     extra = {} if args.shape_strength is None else {"shape_strength": args.shape_strength}
+    if args.lax_share is not None:
+        extra["lax_share"] = args.lax_share
     summary = write_corpus(
         args.out, args.speakers, args.minutes, args.seed, show_progress=not args.quiet, idle_pool=pool, **extra
     )

@@ -35,14 +35,15 @@ def write_corpus(
     show_progress: bool = True,
     idle_pool: IdlePool | None = None,
     shape_strength: tuple[float, float] = SHAPE_STRENGTH_RANGE,
+    lax_share: float = 0.0,
 ) -> dict[str, Any]:
     """Generate ``minutes`` per speaker for ``n_speakers`` speakers into ``out_dir``; returns the summary.
 
     The summary (also written as ``corpus.json``) lists every speaker's style and clips and the
     generation time.  ``idle_pool``: recorded idle arms spliced into some rests (see
     :func:`b2h_robot.synth.generator.splice_idle`); without it nothing external is read.
-    ``shape_strength``: the range of the speakers' gesture shape strength (:func:`sample_styles`; ignored with
-    ``styles``).
+    ``shape_strength``: the range of the speakers' gesture shape strength, ``lax_share`` their chance of the lax
+    flat hand (:func:`sample_styles`; both ignored with ``styles``).
     """
     if n_speakers < 1:
         raise ValueError(f"n_speakers: expected at least 1, got {n_speakers}")
@@ -51,7 +52,9 @@ def write_corpus(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     styles_given = styles is not None
-    styles = list(styles) if styles_given else sample_styles(n_speakers, seed, shape_strength=shape_strength)
+    styles = list(styles) if styles_given else sample_styles(
+        n_speakers, seed, shape_strength=shape_strength, lax_share=lax_share
+    )
     if len(styles) != n_speakers:
         raise ValueError(f"styles: expected {n_speakers} styles, got {len(styles)}")
     jobs = []
@@ -97,6 +100,7 @@ def write_corpus(
         },
         "idle_arms": None if idle_pool is None else idle_pool.describe(),
         "shape_strength_range": None if styles_given else [float(v) for v in shape_strength],
+        "lax_share": None if styles_given else float(lax_share),
         "speakers": speakers,
     }
     (out / "corpus.json").write_text(json.dumps(summary, indent=2))

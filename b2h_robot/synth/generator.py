@@ -160,8 +160,12 @@ class _Speaker:
         """A hand shape with this speaker's tension, spread habit and a little per-gesture variation.
 
         ``strength`` (default: the speaker's ``shape_strength``, varied per gesture) says how far the
-        shape goes from the speaker's relaxed hand: conversational hands mostly stay near relaxed.
+        shape goes from the speaker's relaxed hand: conversational hands mostly stay near relaxed.  A shape at
+        the speaker's strength is, with the speaker's ``lax_share``, the flat hand instead (at that strength: the
+        lax flat hand); pointing, contact poses and the relaxed hand itself pass their strength and keep theirs.
         """
+        if strength is None and self.s.lax_share > 0.0 and self.rng.random() < self.s.lax_share:
+            name = "flat"
         h = HAND_SHAPES[name].copy()
         h[:15] += self.s.finger_tension_deg * (h[:15] > 3.0) + self.rng.normal(0.0, jitter_deg, 15)
         h[15:] = h[15:] * self.s.spread_scale + self.rng.normal(0.0, 1.5, 5)

@@ -55,6 +55,7 @@ class SpeakerStyle:
     shape_strength: float = 0.6  # how far gesture hand shapes go from the relaxed hand (0 = never leave it)
     hand_smooth_s: float = 0.12  # hand-shape changes are slowed by a Gaussian low-pass of this width
     sympathy: float = 0.15  # share of a gesturing arm's quick movement echoed by the resting arm
+    lax_share: float = 0.0  # chance that a gesture's hand shape is the lax flat hand instead (0: never)
 
     def __post_init__(self) -> None:
         if self.handedness not in HANDEDNESS:
@@ -64,7 +65,7 @@ class SpeakerStyle:
                 raise ValueError(f"SpeakerStyle.rest_pose: expected one of {REST_POSES}, got {r!r}")
         if self.hip_side not in (0, 1):
             raise ValueError(f"SpeakerStyle.hip_side: expected 0 (left) or 1 (right), got {self.hip_side!r}")
-        for name in ("rest_switch_prob", "shrug_prob", "shape_strength"):
+        for name in ("rest_switch_prob", "shrug_prob", "shape_strength", "lax_share"):
             v = getattr(self, name)
             if not (np.isfinite(v) and 0.0 <= v <= 1.0):
                 raise ValueError(f"SpeakerStyle.{name}: expected a number in [0, 1], got {v!r}")
@@ -113,12 +114,15 @@ SHAPE_STRENGTH_RANGE = (0.35, 0.65)
 
 
 def sample_styles(n: int, seed: int, *, shape_strength: tuple[float, float] = SHAPE_STRENGTH_RANGE,
-                  ) -> list[SpeakerStyle]:  # fmt: skip
+                  lax_share: float = 0.0) -> list[SpeakerStyle]:  # fmt: skip
     """``n`` varied speaker styles, deterministic under ``seed``.
 
     ``shape_strength = (lo, hi)``: the range the speakers' ``shape_strength`` is drawn from (uniform; the
     default 0.35-0.65). A wider range down to 0 randomises how closely the hands follow the gestures
     (speakers whose hands hardly leave the relaxed hand); the same seed draws every other field alike.
+    ``lax_share``: every speaker's ``lax_share`` (not drawn: the other fields are the same for any value),
+    the chance that a gesture made at the speaker's shape strength takes the lax flat hand instead of
+    its own shape (docs/corpus.md, "Hands").
 
     Handedness and rest pose are dealt round-robin from shuffled orders so that a handful of speakers
     already covers every handedness and every rest pose; the continuous parameters are drawn.
@@ -135,6 +139,8 @@ def sample_styles(n: int, seed: int, *, shape_strength: tuple[float, float] = SH
     lo, hi = (float(v) for v in shape_strength)
     if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 <= lo <= hi <= 1.0):
         raise ValueError(f"shape_strength: expected a range 0 <= lo <= hi <= 1, got {shape_strength!r}")
+    if not (np.isfinite(lax_share) and 0.0 <= lax_share <= 1.0):
+        raise ValueError(f"lax_share: expected a number in [0, 1], got {lax_share!r}")
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x5EED]))
     hands = list(rng.permutation(HANDEDNESS))
     rests = list(rng.permutation(REST_POSES))
@@ -180,6 +186,7 @@ def sample_styles(n: int, seed: int, *, shape_strength: tuple[float, float] = SH
                 shape_strength=float(np.round(rng.uniform(lo, hi), 3)),
                 hand_smooth_s=float(np.round(rng.uniform(0.08, 0.16), 3)),
                 sympathy=float(np.round(rng.uniform(0.08, 0.2), 3)),
+                lax_share=float(lax_share),
             )
         )
     return out
