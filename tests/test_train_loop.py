@@ -299,3 +299,36 @@ def test_body2hands_layout_is_read_per_speaker_and_never_cut_across_windows(tmp_
     assert x.shape == (9, 64, 12) and y.shape == (9, 64, 192)  # 3 windows each, none across a boundary
     s = split_clips(clips, test_groups=["Conan"], val_fraction=0.3)
     assert s.groups("test") == ["Conan"] and len(s.train) + len(s.val) == 2
+
+
+def test_tempo_adds_faster_copies_of_every_training_clip(tmp_path):
+    from b2h_robot.train.trainer import played_at
+
+    nc = NamedClip("c0", "a", learnable_clip(0, n=240))
+    fast = played_at(nc, 1.5, 30.0)
+    assert fast.group == "a" and fast.clip.fps == 30.0 and fast.clip.n_frames == 160
+    assert fast.clip.meta["tempo"] == 1.5
+    # frame 2k of the faster clip is frame 3k of the original (arms and hands alike)
+    np.testing.assert_allclose(fast.clip.arms[::2], nc.clip.arms[::3][: len(fast.clip.arms[::2])], atol=1e-6)
+    np.testing.assert_allclose(fast.clip.hands[::2], nc.clip.hands[::3][: len(fast.clip.hands[::2])], atol=1e-6)
+    split = tiny_split()
+    plain = Trainer(tiny_cfg(epochs=1), split, tmp_path / "plain")
+    both = Trainer(tiny_cfg(epochs=1, mirror=True, tempo=(1.5,)), split, tmp_path / "tempo")
+    # mirrored doubles, a tempo of 1.5 adds 2/3 of that again (fewer frames, so fewer windows)
+    assert len(both.train_x) > 2.9 * len(plain.train_x)
+    assert len(both.val_x) == len(plain.val_x)  # validation stays the clips as they are
+    assert TrainConfig.from_dict(both.cfg.to_dict()).tempo == (1.5,)
+    for bad in ((1.0,), (0.1,), (float("nan"),)):
+        with pytest.raises(ValueError, match="tempo"):
+            tiny_cfg(tempo=bad)
+
+
+def test_cli_train_tempo_is_checked(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["train", "--data", str(tmp_path), "--out", str(tmp_path / "r"), "--tempo", "1"])
+    assert "other than 1" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["train", "--data", str(tmp_path), "--out", str(tmp_path / "r"), "--tempo", "fast"])
+    assert "comma list of factors" in capsys.readouterr().err
+    assert main(["train", "--data", str(tmp_path), "--out", str(tmp_path / "r"), "--mmap", "--tempo", "1.5"]) == 2
+    assert "--tempo need the in-memory loader" in capsys.readouterr().err

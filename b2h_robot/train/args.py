@@ -43,6 +43,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "batch's mean absolute frame-to-frame change; default 0 = off)")
     p.add_argument("--mirror", action="store_true",
                    help="add the left-right mirror image of every training clip (doubles the training windows)")
+    p.add_argument("--tempo", type=_tempo_list, default=(), metavar="F[,F...]",
+                   help="add a copy of every training clip (and of its mirror) played F times faster, arms and hands "
+                        "alike (e.g. 1.5 for arms quicker than the corpus's; below 1 slower; default: none)")
     p.add_argument("--teacher", type=Path, default=None, metavar="CKPT",
                    help="knowledge distillation: a training checkpoint whose outputs on the training windows "
                         "replace the ground truth as the training target (validation stays on the ground truth)")
@@ -78,10 +81,23 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "once into OUT/mmap_cache")
 
 
+def _tempo_list(s: str) -> tuple[float, ...]:
+    try:
+        out = tuple(float(v) for v in s.split(",") if v.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a comma list of factors such as 1.5 or 0.8,1.5, got {s!r}") \
+            from None
+    if not out or not all(0.25 <= v <= 4.0 and v != 1.0 for v in out):
+        raise argparse.ArgumentTypeError(f"expected factors from 0.25 to 4 other than 1, got {s!r}")
+    return out
+
+
 def argument_conflict(args: argparse.Namespace) -> str | None:
     """The message for options that exclude each other, or None when they can run together."""
     if args.resume and args.init is not None:
         return "--resume and --init exclude each other (--resume continues OUT/last.pt)"
+    if args.mmap and (getattr(args, "mirror", False) or getattr(args, "tempo", ())):
+        return "--mirror and --tempo need the in-memory loader: --mmap reads the cached windows as they are"
     if args.init is not None and (args.distributed or args.mmap):
         return "--init is only supported by the single-process trainer (not --distributed/--mmap)"
     if getattr(args, "teacher", None) is not None and (args.distributed or args.mmap):
@@ -124,6 +140,7 @@ def config_from_args(args: argparse.Namespace):
         vel_weight=getattr(args, "vel_weight", 0.0),
         speed_weight=getattr(args, "speed_weight", 0.0),
         mirror=bool(getattr(args, "mirror", False)),
+        tempo=tuple(getattr(args, "tempo", ()) or ()),
         teacher=None if getattr(args, "teacher", None) is None else str(args.teacher),
         teacher_window=int(getattr(args, "teacher_window", 0) or 0),
         teacher_tail=int(getattr(args, "teacher_tail", 0) or 0),

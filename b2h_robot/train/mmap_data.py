@@ -485,6 +485,9 @@ def mmap_trainer_class(base: type) -> type:
                     f"the memory-mapped corpus converts arms to {c.speakers[0].arm_input!r} but the training "
                     f"config asks for {self.cfg.arm_input!r}"
                 )
+            if self.cfg.mirror or self.cfg.tempo:
+                raise ValueError("--mmap reads the cached windows as they are: --mirror and --tempo need the "
+                                 "in-memory loader (leave out --mmap)")
             self.stats = dict(c.stats)
             self.train_x, self.train_y = c.windows("train")
             self.val_x, self.val_y = c.windows("val")

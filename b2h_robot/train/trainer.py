@@ -30,7 +30,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from b2h_robot.evaluate.dataset import NamedClip, Split, describe, make_windows, standardisation
+from b2h_robot.evaluate.dataset import NamedClip, Split, describe, make_windows, resample_clip, standardisation
 from b2h_robot.formats.clip import Clip
 from b2h_robot.model.ood import OodStats, fit_ood_stats
 from b2h_robot.progress import progress
@@ -67,6 +67,9 @@ class TrainConfig:
     speed_weight: float = 0.0
     # add the left-right mirror image of every training clip (skeleton.body.mirror_arms / hand.mirror_hands)
     mirror: bool = False
+    # add a copy of every training clip (and of its mirror image) played this many times faster or slower (e.g.
+    # (1.5,): arms and hands alike, resampled back to fps), so that arms faster than the corpus's are seen in training
+    tempo: tuple[float, ...] = ()
     # knowledge distillation: a checkpoint (.pt) whose outputs on the training windows are the training
     # targets instead of the ground truth (a smaller student learns the teacher's function); validation and
     # checkpoint selection stay on the ground truth of the validation split
@@ -88,6 +91,11 @@ class TrainConfig:
     generator: GeneratorConfig = field(default_factory=GeneratorConfig)
 
     def __post_init__(self) -> None:
+        self.tempo = tuple(float(v) for v in self.tempo)
+        for v in self.tempo:
+            if not (np.isfinite(v) and 0.25 <= v <= 4.0 and v != 1.0):
+                raise ValueError(f"tempo={self.tempo!r}: expected factors from 0.25 to 4 other than 1 "
+                                 "(1 is the clip itself)")
         for name in ("vel_weight", "speed_weight", "stream_delta_weight"):
             w = getattr(self, name)
             if not (isinstance(w, int | float) and np.isfinite(w) and w >= 0):
@@ -137,6 +145,7 @@ class TrainConfig:
         d.setdefault("teacher_stream", 0)
         d.setdefault("stream_lookahead", 4)
         d.setdefault("stream_delta_weight", 5.0)
+        d["tempo"] = tuple(d.get("tempo", ()))
         d["generator"] = GeneratorConfig.from_dict(d["generator"])
         return cls(**d)
 
@@ -193,6 +202,7 @@ class Trainer:
         ``len``, ``shape`` and numpy-style indexing, so a subclass may load them lazily)."""
         cfg = self.cfg
         train = list(split.train) + ([mirrored(c) for c in split.train] if cfg.mirror else [])
+        train += [played_at(c, f, cfg.fps) for f in cfg.tempo for c in train]
         x, y, _ = make_windows(train, cfg.window, cfg.hop, cfg.arm_input)
         self.stats = standardisation(x, y)
         teacher = None if cfg.teacher is None else load_teacher(cfg.teacher, cfg.arm_input, x.shape[-1])
@@ -521,6 +531,14 @@ def mirrored(nc: NamedClip) -> NamedClip:
     hands = None if c.hands is None else mirror_hands(c.hands)
     clip = Clip(fps=c.fps, arms=mirror_arms(c.arms), hands=hands, meta=dict(c.meta, mirrored=True), extra=dict(c.extra))
     return NamedClip(name=nc.name + "#mirrored", group=nc.group, clip=clip)
+
+
+def played_at(nc: NamedClip, factor: float, fps: float) -> NamedClip:
+    """A training clip played ``factor`` times faster (below 1: slower), arms and hands alike, at ``fps`` again (for
+    augmentation: the same motion at another tempo; same speaker group)."""
+    c = nc.clip
+    faster = Clip(fps=c.fps * factor, arms=c.arms, hands=c.hands, meta=dict(c.meta, tempo=factor), extra={})
+    return NamedClip(name=f"{nc.name}#tempo{factor:g}", group=nc.group, clip=resample_clip(faster, fps))
 
 
 def motion_gap(out: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
