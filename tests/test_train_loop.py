@@ -332,3 +332,20 @@ def test_cli_train_tempo_is_checked(tmp_path, capsys):
     assert "comma list of factors" in capsys.readouterr().err
     assert main(["train", "--data", str(tmp_path), "--out", str(tmp_path / "r"), "--mmap", "--tempo", "1.5"]) == 2
     assert "--tempo need the in-memory loader" in capsys.readouterr().err
+
+
+def test_input_offset_is_seeded_and_changes_training(tmp_path):
+    split = tiny_split()
+    runs = {}
+    for name, kw in (("plain", {}), ("off_a", {"input_offset_std": 0.5}), ("off_b", {"input_offset_std": 0.5})):
+        tr = Trainer(tiny_cfg(epochs=1, **kw), split, tmp_path / name)
+        tr.fit()
+        runs[name] = tr
+    a, b, plain = (runs[k].gen.state_dict() for k in ("off_a", "off_b", "plain"))
+    for k in a:  # the same seed draws the same offsets: the same weights
+        torch.testing.assert_close(a[k], b[k], rtol=0, atol=0, msg=k)
+    assert any(not torch.equal(a[k], plain[k]) for k in a)  # and they did change the updates
+    np.testing.assert_array_equal(runs["off_a"].train_x, runs["plain"].train_x)  # the stored data is untouched
+    assert TrainConfig.from_dict(runs["off_a"].cfg.to_dict()).input_offset_std == 0.5
+    with pytest.raises(ValueError, match="input_offset_std"):
+        tiny_cfg(input_offset_std=-1.0)

@@ -46,6 +46,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tempo", type=_tempo_list, default=(), metavar="F[,F...]",
                    help="add a copy of every training clip (and of its mirror) played F times faster, arms and hands "
                         "alike (e.g. 1.5 for arms quicker than the corpus's; below 1 slower; default: none)")
+    p.add_argument("--input-offset", type=float, default=0.0, metavar="STD", dest="input_offset_std",
+                   help="add to each input channel of a training window a random offset, constant over the window, of "
+                        "this standard deviation in standardised units (another resting posture; default 0 = off)")
     p.add_argument("--teacher", type=Path, default=None, metavar="CKPT",
                    help="knowledge distillation: a training checkpoint whose outputs on the training windows "
                         "replace the ground truth as the training target (validation stays on the ground truth)")
@@ -141,6 +144,7 @@ def config_from_args(args: argparse.Namespace):
         speed_weight=getattr(args, "speed_weight", 0.0),
         mirror=bool(getattr(args, "mirror", False)),
         tempo=tuple(getattr(args, "tempo", ()) or ()),
+        input_offset_std=float(getattr(args, "input_offset_std", 0.0)),
         teacher=None if getattr(args, "teacher", None) is None else str(args.teacher),
         teacher_window=int(getattr(args, "teacher_window", 0) or 0),
         teacher_tail=int(getattr(args, "teacher_tail", 0) or 0),

@@ -70,6 +70,10 @@ class TrainConfig:
     # add a copy of every training clip (and of its mirror image) played this many times faster or slower (e.g.
     # (1.5,): arms and hands alike, resampled back to fps), so that arms faster than the corpus's are seen in training
     tempo: tuple[float, ...] = ()
+    # standard deviation (in standardised input units) of a random offset added to every input channel of a training
+    # window, constant over the window (0 = off): another rig's or person's resting posture, which the model should
+    # not read as a gesture (a fresh draw per window and step, seeded by seed, epoch and step)
+    input_offset_std: float = 0.0
     # knowledge distillation: a checkpoint (.pt) whose outputs on the training windows are the training
     # targets instead of the ground truth (a smaller student learns the teacher's function); validation and
     # checkpoint selection stay on the ground truth of the validation split
@@ -96,7 +100,7 @@ class TrainConfig:
             if not (np.isfinite(v) and 0.25 <= v <= 4.0 and v != 1.0):
                 raise ValueError(f"tempo={self.tempo!r}: expected factors from 0.25 to 4 other than 1 "
                                  "(1 is the clip itself)")
-        for name in ("vel_weight", "speed_weight", "stream_delta_weight"):
+        for name in ("vel_weight", "speed_weight", "stream_delta_weight", "input_offset_std"):
             w = getattr(self, name)
             if not (isinstance(w, int | float) and np.isfinite(w) and w >= 0):
                 raise ValueError(f"{name}={w!r}: expected a finite number >= 0 (0 = off)")
@@ -145,6 +149,7 @@ class TrainConfig:
         d.setdefault("teacher_stream", 0)
         d.setdefault("stream_lookahead", 4)
         d.setdefault("stream_delta_weight", 5.0)
+        d.setdefault("input_offset_std", 0.0)
         d["tempo"] = tuple(d.get("tempo", ()))
         d["generator"] = GeneratorConfig.from_dict(d["generator"])
         return cls(**d)
@@ -383,7 +388,12 @@ class Trainer:
         kind = "adv" if adversarial else "L1"
         desc = f"epoch {epoch}/{self.cfg.epochs} ({kind})"
         for step, bi in enumerate(progress(batches, total=len(batches), desc=desc, postfix=postfix)):
-            x = torch.from_numpy(self.train_x[bi]).to(self.device)
+            xb = self.train_x[bi]
+            if self.cfg.input_offset_std > 0:
+                rng = np.random.default_rng([self.cfg.seed, epoch, step, 0x0FF5])
+                offset = rng.normal(0.0, self.cfg.input_offset_std, (xb.shape[0], xb.shape[1], 1))
+                xb = (xb + offset).astype(np.float32)
+            x = torch.from_numpy(np.ascontiguousarray(xb)).to(self.device)
             y = torch.from_numpy(self.train_y[bi]).to(self.device)
             short = None
             if short_batches is not None:
