@@ -349,3 +349,19 @@ def test_input_offset_is_seeded_and_changes_training(tmp_path):
     assert TrainConfig.from_dict(runs["off_a"].cfg.to_dict()).input_offset_std == 0.5
     with pytest.raises(ValueError, match="input_offset_std"):
         tiny_cfg(input_offset_std=-1.0)
+
+
+def test_l2_reconstruction_term(tmp_path):
+    split = tiny_split()
+    tr = Trainer(tiny_cfg(epochs=1, recon_loss="l2"), split, tmp_path / "l2")
+    x = torch.from_numpy(tr.train_x[:16])
+    y = torch.from_numpy(tr.train_y[:16])
+    first = tr.generator_step(x, y, adversarial=False)
+    assert set(first) == {"l1", "l2"}
+    for _ in range(15):
+        last = tr.generator_step(x, y, adversarial=False)
+    assert last["l2"] < 0.7 * first["l2"], (first, last)
+    assert TrainConfig.from_dict(tr.cfg.to_dict()).recon_loss == "l2"
+    assert TrainConfig.from_dict({k: v for k, v in tr.cfg.to_dict().items() if k != "recon_loss"}).recon_loss == "l1"
+    with pytest.raises(ValueError, match="recon_loss"):
+        tiny_cfg(recon_loss="huber")

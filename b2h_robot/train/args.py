@@ -49,6 +49,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--input-offset", type=float, default=0.0, metavar="STD", dest="input_offset_std",
                    help="add to each input channel of a training window a random offset, constant over the window, of "
                         "this standard deviation in standardised units (another resting posture; default 0 = off)")
+    p.add_argument("--recon-loss", choices=("l1", "l2"), default="l1",
+                   help="reconstruction term on the hands: l1 (default, the paper's) or l2 (mean squared error: the "
+                        "conditional mean); validation stays L1")
     p.add_argument("--teacher", type=Path, default=None, metavar="CKPT",
                    help="knowledge distillation: a training checkpoint whose outputs on the training windows "
                         "replace the ground truth as the training target (validation stays on the ground truth)")
@@ -145,6 +148,7 @@ def config_from_args(args: argparse.Namespace):
         mirror=bool(getattr(args, "mirror", False)),
         tempo=tuple(getattr(args, "tempo", ()) or ()),
         input_offset_std=float(getattr(args, "input_offset_std", 0.0)),
+        recon_loss=str(getattr(args, "recon_loss", "l1")),
         teacher=None if getattr(args, "teacher", None) is None else str(args.teacher),
         teacher_window=int(getattr(args, "teacher_window", 0) or 0),
         teacher_tail=int(getattr(args, "teacher_tail", 0) or 0),

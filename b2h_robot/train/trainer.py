@@ -74,6 +74,10 @@ class TrainConfig:
     # window, constant over the window (0 = off): another rig's or person's resting posture, which the model should
     # not read as a gesture (a fresh draw per window and step, seeded by seed, epoch and step)
     input_offset_std: float = 0.0
+    # the reconstruction term on the standardised 6D hands: "l1" (the paper's: a per-channel conditional median) or
+    # "l2" (mean squared error: the conditional mean, which hedges between the shapes an arm motion may come with);
+    # validation and the logged "l1" stay L1 either way
+    recon_loss: str = "l1"
     # knowledge distillation: a checkpoint (.pt) whose outputs on the training windows are the training
     # targets instead of the ground truth (a smaller student learns the teacher's function); validation and
     # checkpoint selection stay on the ground truth of the validation split
@@ -100,6 +104,8 @@ class TrainConfig:
             if not (np.isfinite(v) and 0.25 <= v <= 4.0 and v != 1.0):
                 raise ValueError(f"tempo={self.tempo!r}: expected factors from 0.25 to 4 other than 1 "
                                  "(1 is the clip itself)")
+        if self.recon_loss not in ("l1", "l2"):
+            raise ValueError(f"recon_loss={self.recon_loss!r}: expected 'l1' or 'l2'")
         for name in ("vel_weight", "speed_weight", "stream_delta_weight", "input_offset_std"):
             w = getattr(self, name)
             if not (isinstance(w, int | float) and np.isfinite(w) and w >= 0):
@@ -150,6 +156,7 @@ class TrainConfig:
         d.setdefault("stream_lookahead", 4)
         d.setdefault("stream_delta_weight", 5.0)
         d.setdefault("input_offset_std", 0.0)
+        d.setdefault("recon_loss", "l1")
         d["tempo"] = tuple(d.get("tempo", ()))
         d["generator"] = GeneratorConfig.from_dict(d["generator"])
         return cls(**d)
@@ -288,8 +295,12 @@ class Trainer:
         self.gen.train()
         out = self.gen(x)
         l1 = nn.functional.l1_loss(out, y)
-        loss = l1
-        logs = {"l1": l1.item()}
+        if self.cfg.recon_loss == "l2":
+            loss = nn.functional.mse_loss(out, y)
+            logs = {"l1": l1.item(), "l2": loss.item()}
+        else:
+            loss = l1
+            logs = {"l1": l1.item()}
         short_out = None
         if short is not None and self.cfg.teacher_stream:
             short_out, short_y = self.streamed(short[0]), short[1]
