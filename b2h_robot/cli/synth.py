@@ -57,8 +57,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--lax-share", type=_share, default=None, metavar="P",
-        help="chance (0-1) that a gesture made at the speaker's shape strength takes the lax flat hand, the most "
-        "frequent hand shape of co-speech gesture, instead of its own shape (default 0: the library's shapes)",
+        help="chance (0-1) that a gesture made at the speaker's shape strength takes the lax flat hand, a central "
+        "recurrent hand shape of co-speech gesture, instead of its own shape (default 0: the library's shapes)",
     )
     p.add_argument(
         "--idle-share", type=float, default=0.5,
