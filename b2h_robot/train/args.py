@@ -7,6 +7,7 @@ so both read the same options.  Imports nothing heavy: torch is imported by the 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -87,13 +88,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "once into OUT/mmap_cache")
 
 
+def tempo_factor_ok(v: float) -> bool:
+    """Whether ``v`` is a usable ``--tempo`` factor (also :class:`~b2h_robot.train.trainer.TrainConfig`'s check):
+    finite, from 0.25 to 4, and not 1 (1 is the clip itself)."""
+    return math.isfinite(v) and 0.25 <= v <= 4.0 and v != 1.0
+
+
 def _tempo_list(s: str) -> tuple[float, ...]:
     try:
         out = tuple(float(v) for v in s.split(",") if v.strip())
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a comma list of factors such as 1.5 or 0.8,1.5, got {s!r}") \
             from None
-    if not out or not all(0.25 <= v <= 4.0 and v != 1.0 for v in out):
+    if not out or not all(tempo_factor_ok(v) for v in out):
         raise argparse.ArgumentTypeError(f"expected factors from 0.25 to 4 other than 1, got {s!r}")
     return out
 

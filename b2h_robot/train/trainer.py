@@ -37,6 +37,7 @@ from b2h_robot.progress import progress
 from b2h_robot.skeleton import arm_input as arm_input_mod
 from b2h_robot.skeleton.body import mirror_arms
 from b2h_robot.skeleton.hand import mirror_hands
+from b2h_robot.train.args import tempo_factor_ok
 from b2h_robot.train.nets import Discriminator, Generator, GeneratorConfig, StandardisedGenerator, temporal_deltas
 
 CHECKPOINT_FORMAT = "b2h-train-checkpoint-v1"
@@ -101,7 +102,7 @@ class TrainConfig:
     def __post_init__(self) -> None:
         self.tempo = tuple(float(v) for v in self.tempo)
         for v in self.tempo:
-            if not (np.isfinite(v) and 0.25 <= v <= 4.0 and v != 1.0):
+            if not tempo_factor_ok(v):
                 raise ValueError(f"tempo={self.tempo!r}: expected factors from 0.25 to 4 other than 1 "
                                  "(1 is the clip itself)")
         if self.recon_loss not in ("l1", "l2"):
@@ -404,7 +405,7 @@ class Trainer:
                 rng = np.random.default_rng([self.cfg.seed, epoch, step, 0x0FF5])
                 offset = rng.normal(0.0, self.cfg.input_offset_std, (xb.shape[0], xb.shape[1], 1))
                 xb = (xb + offset).astype(np.float32)
-            x = torch.from_numpy(np.ascontiguousarray(xb)).to(self.device)
+            x = torch.from_numpy(xb).to(self.device)
             y = torch.from_numpy(self.train_y[bi]).to(self.device)
             short = None
             if short_batches is not None:
