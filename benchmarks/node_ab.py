@@ -14,7 +14,8 @@ machine hits both sides alike; the table shows medians and the ratio new / old p
 
 ``--new-model`` / ``--old-model`` run another ONNX file on one side, ``--new-env NAME=VALUE`` / ``--old-env``
 set an environment variable for one side only (e.g. ``--old HEAD --new-env ...``: one setting, same code),
-``--new-stream KEY=VALUE`` a ``[stream]`` setting of this tree's side (``--new-stream speculate=true``).
+``--new-stream KEY=VALUE`` a ``[stream]`` setting of this tree's side (``--new-stream speculate=false``: the
+plain windows).
 """
 
 from __future__ import annotations
@@ -73,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--old-env", action="append", default=[], metavar="NAME=VALUE",
                    help="an environment variable for the old side only (repeatable)")
     p.add_argument("--new-stream", action="append", default=[], metavar="KEY=VALUE",
-                   help="a [stream] setting for this tree's side (VALUE as JSON, e.g. speculate=true; repeatable)")
+                   help="a [stream] setting for this tree's side (VALUE as JSON, e.g. speculate=false; repeatable)")
     p.add_argument("--json", action="store_true")
     a = p.parse_args(argv)
     models = {"old": a.old_model, "new": a.new_model}

@@ -90,10 +90,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--infer-every", default="0", metavar="K[,K...]",
                    help="comma list of stream.infer_every_ticks values to stream with (0 = the node's default, "
                         "one window per model frame; 4 = one per two model frames at 60 Hz)")
-    p.add_argument("--speculate", default="off", metavar="off|on|off,on",
-                   help="stream with [stream] speculate off, on, or both (each window of the list)")
+    p.add_argument("--speculate", default="auto", metavar="auto|off|on[,...]",
+                   help="comma list of [stream] speculate values to stream with (default auto, the node's: on for "
+                        "a model file at one window per model frame)")
     p.add_argument("--blend-ticks", default="0", metavar="B[,B...]",
-                   help="comma list of stream.blend_ticks values (0 = the node's default, max(2, k))")
+                   help="comma list of stream.blend_ticks values, ticks (0 = the node's default: max(2, k), "
+                        "1.025 times that with speculation)")
     p.add_argument("--data", nargs="+", default=None, help="held-out clips/folders (default: procedural speakers)")
     p.add_argument("--clips", type=int, default=3)
     p.add_argument("--seconds", type=float, default=30.0)
@@ -127,14 +129,19 @@ def main(argv: list[str] | None = None) -> int:
     gen = HandGenerator(a.model)
     windows = [int(w) for w in a.windows.split(",")]
     everys = [int(k) for k in a.infer_every.split(",")]
+    spec_values = {"off": False, "on": True, "auto": "auto"}
     specs = a.speculate.split(",")
-    if not specs or any(x not in ("off", "on") for x in specs):
-        p.error(f"--speculate: expected off, on or off,on, got {a.speculate!r}")
-    blends = [int(b) for b in a.blend_ticks.split(",")]
-    variants = [(w, k, x == "on", b) for w in windows for k in everys for x in specs for b in blends]
+    if not specs or any(x not in spec_values for x in specs):
+        p.error(f"--speculate: expected a comma list of auto, off and on, got {a.speculate!r}")
+    try:
+        blends = [float(b) for b in a.blend_ticks.split(",")]
+    except ValueError:
+        p.error(f"--blend-ticks: expected a comma list of numbers, got {a.blend_ticks!r}")
+    blends = [int(b) if b == int(b) else b for b in blends]
+    variants = [(w, k, x, b) for w in windows for k in everys for x in specs for b in blends]
 
-    def key(w: int, k: int, spec: bool = False, b: int = 0) -> str:
-        return (f"W{w}" if k == 0 else f"W{w}k{k}") + ("s" if spec else "") + (f"b{b}" if b else "")
+    def key(w: int, k: int, spec: str = "off", b: float = 0) -> str:
+        return (f"W{w}" if k == 0 else f"W{w}k{k}") + {"off": "", "on": "s", "auto": "a"}[spec] + (f"b{b}" if b else "")
 
     sets = _sets(gen, a.data, a.clips, a.seconds, not a.no_real)
     out: dict = {"model": str(gen.path), "lookahead": a.lookahead, "sets": {}, "model_cpu_ms": {},
@@ -147,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
         preds = {
             key(w, k, x, b): StreamingPredictor(
                 gen, a.lookahead,
-                config=StreamConfig(window_frames=w, infer_every_ticks=k, speculate=x, blend_ticks=b),
+                config=StreamConfig(window_frames=w, infer_every_ticks=k, speculate=spec_values[x], blend_ticks=b),
             )
             for w, k, x, b in variants
         }
@@ -169,11 +176,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"model {out['model']}, lookahead {a.lookahead}, 60 Hz ticks, default stream config")
     for name, res in out["sets"].items():
         print(f"\n{name}: {res['clips']} clips, {res['frames']} frames")
-        print(f"{'W':>4s} {'k':>2s} {'spec':>4s} {'b':>2s} {'model ms':>9s} {'node ms':>8s} {'error mm':>9s} "
+        print(f"{'W':>4s} {'k':>2s} {'spec':>4s} {'b':>4s} {'model ms':>9s} {'node ms':>8s} {'error mm':>9s} "
               f"{'steady':>7s} {'speed':>6s} {'jerk':>6s} {'hf %':>6s} {'oor %':>6s}")
         for w, k, x, b in variants:
             r = res["rows"][key(w, k, x, b)]
-            print(f"{w:4d} {k or '-':>2} {'on' if x else 'off':>4s} {b or '-':>2} "
+            print(f"{w:4d} {k or '-':>2} {x:>4s} {b or '-'!s:>4} "
                   f"{out['model_cpu_ms'][w]:9.3f} {out['model_cpu_ms_node'][w]:8.3f} "
                   f"{r['mm']:9.3f} {r['steady_mm']:7.3f} {r['speed_ratio']:6.3f} {r['jerk_ratio']:6.3f} "
                   f"{r['high_freq_pct']:6.2f} {r['out_of_range_pct']:6.2f}")

@@ -99,7 +99,8 @@ def test_profile_writes_the_per_stage_cpu_table(tmp_path):
     assert d["machine"]["logical_cpus"] == os.cpu_count() and d["machine"]["cpu"], d["machine"]
     assert d["ticks"] > 150
     stages = {s["stage"]: s for s in d["stages"]}
-    assert stages["model (network)"]["calls"] >= 60 and stages["model (network)"]["cpu_s"] > 0
+    # about 90 windows, two per network call with the default speculative windows
+    assert stages["model (network)"]["calls"] >= 40 and stages["model (network)"]["cpu_s"] > 0
     total = sum(s["cpu_s"] for s in d["stages"])
     assert total == pytest.approx(d["process_cpu_s"], rel=0.05, abs=0.02)
 

@@ -18,7 +18,9 @@ def test_default_and_shipped_configs_load():
 
 def test_stream_speculate_from_toml():
     cfg = parse_config({"source": {"uri": "vmc://127.0.0.1:39539"}, "stream": {"speculate": True}}, "my.toml")
-    assert cfg.stream.speculate is True and load_config(None).stream.speculate is False
+    assert cfg.stream.speculate is True and load_config(None).stream.speculate == "auto"
+    cfg = parse_config({"source": {"uri": "vmc://127.0.0.1:39539"}, "stream": {"blend_ticks": 2.25}}, "my.toml")
+    assert cfg.stream.blend_ticks == 2.25
 
 
 def test_by_name():
@@ -38,6 +40,8 @@ def test_by_name():
         ({"stream": {"max_gap_s": 0.05}}, "max_gap_s", "0.05"),
         ({"stream": {"colour": 1}}, "stream.colour", "1"),
         ({"stream": {"speculate": "yes"}}, "stream.speculate", "'yes'"),
+        ({"stream": {"blend_ticks": 0.5}}, "stream.blend_ticks", "0.5"),
+        ({"stream": {"blend_ticks": True}}, "stream.blend_ticks", "True"),
         ({"sinks": {"uris": ["record:x.npz", 3]}}, "sinks.uris[1]", "3"),
         ({"model": {"mode": "planned"}}, "source.uri", "vmc://"),
         ({"model": {"mode": "dream"}}, "model.mode", "'dream'"),

@@ -31,7 +31,7 @@ def test_the_pose_for_frame_i_comes_from_the_window_that_ends_at_i_plus_L(random
     t = (np.arange(140) / 30.0)[:, None, None]
     arms = 0.4 * np.sin(2 * np.pi * 0.6 * t + np.arange(6)[None, :, None] + 0.5 * np.arange(3)[None, None, :])
     for L in (0, 1, 4, 8):
-        cfg = StreamConfig(infer_every_ticks=1, blend_ticks=1, ease_s=0.01)
+        cfg = StreamConfig(infer_every_ticks=1, blend_ticks=1, ease_s=0.01, speculate=False)  # the plain windows
         out = StreamingPredictor(random_gen, L, config=cfg, rate_hz=rate_hz)(arms)
         assert out.shape == (140, 2, 16, 3) and np.all(np.isfinite(out))
         for i in (80, 100, 120):

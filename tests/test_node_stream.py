@@ -220,11 +220,16 @@ def test_planned_mode_plays_full_context_hands_in_sync(gen):
 
 
 def test_auto_inference_cadence_is_one_window_per_model_frame(gen):
+    # speculate "auto": on for a generator that runs a batch of windows, and then a fade 1.025 times as long
     for rate, k in ((30.0, 1), (60.0, 2), (90.0, 3), (120.0, 4)):
         s = StreamingInference(gen, StreamConfig(), rate_hz=rate)
-        assert (s.cfg.infer_every_ticks, s.cfg.blend_ticks) == (k, max(2, k))
+        assert (s.cfg.infer_every_ticks, s.cfg.blend_ticks, s.cfg.speculate) == (k, 1.025 * max(2, k), True)
+        s = StreamingInference(gen, StreamConfig(speculate=False), rate_hz=rate)
+        assert (s.cfg.infer_every_ticks, s.cfg.blend_ticks, s.cfg.speculate) == (k, max(2, k), False)
     s = StreamingInference(gen, StreamConfig(infer_every_ticks=3, blend_ticks=1), rate_hz=60.0)
-    assert (s.cfg.infer_every_ticks, s.cfg.blend_ticks) == (3, 1)
+    assert (s.cfg.infer_every_ticks, s.cfg.blend_ticks, s.cfg.speculate) == (3, 1, False)  # not one model frame
+    s = StreamingInference(gen, StreamConfig(infer_every_ticks=4), rate_hz=60.0)
+    assert (s.cfg.blend_ticks, s.cfg.speculate) == (4, False)
     times = np.arange(100) / 60.0
     s = StreamingInference(gen, StreamConfig(), rate_hz=60.0)
     run_stream(s, times)
@@ -417,7 +422,7 @@ def test_speculate_on_the_worker_thread_and_its_limits(gen):
     assert c["speculative_windows"] >= 0.3 * c["inferences"], dict(c)
     with pytest.raises(ValueError, match="speculate needs one window per model frame"):
         StreamingInference(gen, StreamConfig(speculate=True, infer_every_ticks=4), rate_hz=60.0)
-    with pytest.raises(ValueError, match="stream.speculate must be true or false"):
+    with pytest.raises(ValueError, match='stream.speculate must be true, false or "auto"'):
         StreamingInference(gen, StreamConfig(speculate=1), rate_hz=60.0)
 
     class OneWindowOnly:
@@ -428,3 +433,5 @@ def test_speculate_on_the_worker_thread_and_its_limits(gen):
 
     with pytest.raises(ValueError, match="batch of windows"):
         StreamingInference(OneWindowOnly(), StreamConfig(speculate=True), rate_hz=60.0)
+    s = StreamingInference(OneWindowOnly(), StreamConfig(), rate_hz=60.0)  # "auto": off, the plain fade
+    assert (s.cfg.speculate, s.cfg.blend_ticks) == (False, 2)

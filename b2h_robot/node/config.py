@@ -72,8 +72,8 @@ _SCHEMA: dict[str, dict[str, tuple[tuple[type, ...], str]]] = {
     "stream": {
         "lookahead_frames": ((int,), f"an integer in [0, {_W - 1}]"),
         "infer_every_ticks": ((int,), "an integer >= 1, or 0 = auto"),
-        "blend_ticks": ((int,), "an integer >= 1, or 0 = auto"),
-        "speculate": ((bool,), "true or false"),
+        "blend_ticks": (_NUM, "a number of ticks >= 1, or 0 = auto"),
+        "speculate": ((bool, str), 'true, false or "auto"'),
         "stall_timeout_s": (_NUM, "a positive number of seconds"),
         "ease_s": (_NUM, "a positive number of seconds"),
         "gap_s": (_NUM, "a positive number of seconds"),

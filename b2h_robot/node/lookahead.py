@@ -23,7 +23,7 @@ import dataclasses
 
 import numpy as np
 
-from b2h_robot.node.stream import StreamConfig, StreamingInference
+from b2h_robot.node.stream import StreamConfig, StreamingInference, batches_windows
 from b2h_robot.sources.base import ArmFrame
 
 __all__ = ["StreamingPredictor", "parse_lookaheads", "streaming_predictors", "DEFAULT_LOOKAHEADS"]
@@ -61,7 +61,7 @@ class StreamingPredictor:
         self.cfg.validate(int(generator.window_frames))
         self.gen = generator
         self.rate_hz = float(rate_hz)
-        self.cfg = self.cfg.resolved(self.rate_hz, float(generator.fps))
+        self.cfg = self.cfg.resolved(self.rate_hz, float(generator.fps), batches=batches_windows(generator))
 
     def __call__(self, arms_aa: np.ndarray) -> np.ndarray:
         arms = np.asarray(arms_aa, dtype=np.float64)

@@ -23,11 +23,13 @@ Pipeline, all on the node clock (monotonic seconds):
    interpolation from the newest window (computed up to one inference interval earlier; a pose past
    a window's end holds its last frame), so L = 0 is causal.  Only the frames a tick can read
    (``W - 2 - L`` to the window's end) leave the network, as quaternions (``HandGenerator.predict_window_quat``).
-   With ``speculate`` (off by default) each network call also computes the next window, one model frame
-   ahead (both windows' newest arm frame extrapolated, :func:`speculative_pair`), which is taken as computed
-   when it falls due: one call per two windows (docs/node.md, "Speculative windows").
-5. **Blending.** Each new window fades in over ``blend_ticks`` ticks (default max(2, k); slerp from the pose the
-   previous windows give to the new window's pose at the same time), so the output never jumps.
+   With ``speculate`` (``"auto"`` by default: on when the generator runs a batch of windows and k is one
+   model frame) each network call also computes the next window, one model frame ahead (both windows'
+   newest arm frame extrapolated, :func:`speculative_pair`), which is taken as computed when it falls due:
+   one call per two windows (docs/node.md, "Speculative windows").
+5. **Blending.** Each new window fades in over ``blend_ticks`` ticks (default max(2, k), and
+   :data:`SPECULATIVE_BLEND` times that with speculation; slerp from the pose the previous windows give to
+   the new window's pose at the same time), so the output never jumps.
 6. **Stall and resume.** With no accepted input for ``stall_timeout_s`` the hands ease to the rest
    pose over ``ease_s`` (smoothstep) and the arms hold; when input returns they ease back.
 7. **Out-of-distribution prior** (``ood_prior``, on by default; needs ``b2h.ood`` in the model, see
@@ -86,12 +88,18 @@ class Generator(Protocol):  # what the stream needs of b2h_robot.model.HandGener
 #: the generator's window (the shipped model's; a model file states its own)
 MODEL_WINDOW_FRAMES = 64
 
+#: the automatic fade-in with speculative windows, in units of the plain one (max(2, k) ticks): each window's
+#: extrapolated newest arm frame makes its jump a little larger, and a fade over 2.05 ticks instead of 2 at 60 Hz
+#: (weights 0.49, 0.98, 1 instead of 0.5, 1) brings the streamed jerk back to the plain windows'
+#: (docs/node.md, "Speculative windows")
+SPECULATIVE_BLEND = 1.025
+
 
 @dataclass
 class StreamConfig:
     lookahead_frames: int = 4
     infer_every_ticks: int = 0  # 0 = auto: one window per model frame of time (2 at 60 Hz)
-    blend_ticks: int = 0  # 0 = auto: max(2, infer_every_ticks)
+    blend_ticks: float = 0  # 0 = auto: max(2, infer_every_ticks), SPECULATIVE_BLEND times that with speculation
     stall_timeout_s: float = 0.25
     ease_s: float = 0.5
     gap_s: float = 0.1
@@ -105,8 +113,9 @@ class StreamConfig:
     # b2h.stream_window_frames, else its full window): HandGenerator.with_window
     window_frames: int = 0
     # every other window computed one model frame ahead, in the same network call as the window before it
-    # (its newest arm frame extrapolated): one call per two windows (docs/node.md, "Speculative windows")
-    speculate: bool = False
+    # (its newest arm frame extrapolated): one call per two windows (docs/node.md, "Speculative windows");
+    # "auto" = on when the generator runs a batch of windows and infer_every_ticks is one model frame
+    speculate: bool | str = "auto"
 
     def validate(self, window_frames: int = MODEL_WINDOW_FRAMES) -> None:
         def bad(field: str, msg: str) -> ValueError:
@@ -116,11 +125,13 @@ class StreamConfig:
             raise bad("lookahead_frames", f"must be an integer in [0, {window_frames - 1}]")
         if not isinstance(self.infer_every_ticks, int) or self.infer_every_ticks < 0:
             raise bad("infer_every_ticks", "must be an integer >= 1 (0 = auto)")
-        if not isinstance(self.blend_ticks, int) or self.blend_ticks < 0:
-            raise bad("blend_ticks", "must be an integer >= 1 (1 = no blending; 0 = auto)")
-        for f in ("ood_prior", "speculate"):
-            if not isinstance(getattr(self, f), bool):
-                raise bad(f, "must be true or false")
+        b = self.blend_ticks
+        if isinstance(b, bool) or not isinstance(b, (int, float)) or not math.isfinite(b) or not (b == 0 or b >= 1):
+            raise bad("blend_ticks", "must be a number of ticks >= 1 (1 = no blending; 0 = auto)")
+        if not isinstance(self.ood_prior, bool):
+            raise bad("ood_prior", "must be true or false")
+        if not isinstance(self.speculate, bool) and self.speculate != "auto":
+            raise bad("speculate", 'must be true, false or "auto"')
         for f in ("stall_timeout_s", "ease_s", "gap_s", "max_gap_s", "clock_resync_s", "ood_smooth_s"):
             v = getattr(self, f)
             if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
@@ -134,11 +145,26 @@ class StreamConfig:
         rest_hands(self.rest_shape)  # raises naming the shape
 
 
-    def resolved(self, rate_hz: float, fps: float) -> StreamConfig:
-        """The config with the automatic values filled in for a tick rate and the model's fps."""
+    def resolved(self, rate_hz: float, fps: float, *, batches: bool) -> StreamConfig:
+        """The config with the automatic values filled in for a tick rate, the model's fps and whether the
+        generator runs a batch of windows in one call (``batches``, what speculation needs)."""
         k = self.infer_every_ticks or max(1, int(round(rate_hz / fps)))
-        b = self.blend_ticks or max(2, k)
-        return dataclasses.replace(self, infer_every_ticks=k, blend_ticks=b)
+        spec = self.speculate
+        if spec == "auto":
+            spec = batches and one_window_per_model_frame(k, rate_hz, fps)
+        b = self.blend_ticks or max(2, k) * (SPECULATIVE_BLEND if spec else 1)
+        return dataclasses.replace(self, infer_every_ticks=k, blend_ticks=b, speculate=bool(spec))
+
+
+def one_window_per_model_frame(infer_every_ticks: int, rate_hz: float, fps: float) -> bool:
+    """Whether a window every ``infer_every_ticks`` ticks at ``rate_hz`` is one per model frame (within a quarter
+    of a frame): what speculative windows need."""
+    return abs(infer_every_ticks / rate_hz - 1.0 / fps) <= 0.25 / fps
+
+
+def batches_windows(generator: object) -> bool:
+    """Whether ``generator`` runs a batch of windows in one call (``predict_windows_quat``)."""
+    return callable(getattr(generator, "predict_windows_quat", None))
 
 
 def rest_hands(shape: str) -> np.ndarray:
@@ -397,11 +423,11 @@ class StreamingInference:
         self.W = int(generator.window_frames)
         self.fps = float(generator.fps)
         cfg.validate(self.W)
-        self.cfg = cfg.resolved(rate_hz, self.fps)
-        if self.cfg.speculate and not callable(getattr(generator, "predict_windows_quat", None)):
+        self.cfg = cfg.resolved(rate_hz, self.fps, batches=batches_windows(generator))
+        if self.cfg.speculate and not batches_windows(generator):
             raise ValueError(f"stream.speculate needs a generator that runs a batch of windows "
                              f"(predict_windows_quat); {type(generator).__name__} has none")  # fmt: skip
-        if self.cfg.speculate and abs(self.cfg.infer_every_ticks / rate_hz - 1.0 / self.fps) > 0.25 / self.fps:
+        if self.cfg.speculate and not one_window_per_model_frame(self.cfg.infer_every_ticks, rate_hz, self.fps):
             raise ValueError(
                 f"stream.speculate needs one window per model frame (infer_every_ticks = 0, auto), got "
                 f"infer_every_ticks = {self.cfg.infer_every_ticks} at {rate_hz:g} Hz and a {self.fps:g} fps model"
