@@ -423,8 +423,9 @@ class StreamingInference:
         self.W = int(generator.window_frames)
         self.fps = float(generator.fps)
         cfg.validate(self.W)
-        self.cfg = cfg.resolved(rate_hz, self.fps, batches=batches_windows(generator))
-        if self.cfg.speculate and not batches_windows(generator):
+        batches = batches_windows(generator)
+        self.cfg = cfg.resolved(rate_hz, self.fps, batches=batches)
+        if self.cfg.speculate and not batches:
             raise ValueError(f"stream.speculate needs a generator that runs a batch of windows "
                              f"(predict_windows_quat); {type(generator).__name__} has none")  # fmt: skip
         if self.cfg.speculate and not one_window_per_model_frame(self.cfg.infer_every_ticks, rate_hz, self.fps):
