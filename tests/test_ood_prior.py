@@ -298,6 +298,26 @@ def test_background_worker_reports_the_unfamiliarity_too(ood_model):
     assert s.ood_summary()["window_unfamiliarity"] == 1.0 and s.ood_summary()["unfamiliarity"] > 0.5
 
 
+def test_planned_mode_reports_the_prior_it_applied(ood_model):
+    """Planned mode eases with predict_long's prior; --metrics-out's ood object says so (it was {} before)."""
+    from b2h_robot.node.loop import PlannedDriver
+    from b2h_robot.node.planned import PlannedMotion
+
+    arms = np.concatenate([training_like_arms(4, 150), absurd_arms(5, 150)])
+    summaries = {}
+    for on in (True, False):
+        drv = PlannedDriver(PlannedMotion.from_generator(arms, FPS, ood_model, ood_prior=on))
+        us = [drv.tick(i / 60.0).unfamiliarity for i in range(600)]
+        summaries[on] = (drv.ood_summary(), np.array(us))
+    s, u = summaries[True]
+    assert s["enabled"] and s["status"].startswith("on") and s["live_ticks"] == 600
+    assert s["eased_ticks"] == int(np.sum(u > EASED_THRESHOLD)) > 200  # the absurd half is eased
+    assert s["mean"] == pytest.approx(u.mean(), abs=1e-4) and s["max"] == pytest.approx(u.max(), abs=1e-4)
+    s_off, u_off = summaries[False]
+    assert not s_off["enabled"] and s_off["status"].startswith("off: switched off") and s_off["eased_ticks"] == 0
+    assert np.all(u_off == 0.0)
+
+
 def test_config_key_and_cli_flag_switch_the_prior():
     import argparse
 

@@ -37,9 +37,10 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
+from b2h_robot.model.ood import EASED_THRESHOLD
 from b2h_robot.node.driver import Driver
 from b2h_robot.node.log import log_event
-from b2h_robot.node.metrics import NodeMetrics
+from b2h_robot.node.metrics import NodeMetrics, OodTally
 from b2h_robot.node.planned import PlannedMotion
 from b2h_robot.node.profile import LOOP_THREAD, StageProfile
 from b2h_robot.node.stream import StreamingInference, StreamOutput
@@ -183,6 +184,7 @@ class PlannedDriver:
         self.name = f"planned ({motion.n_frames} frames at {motion.fps:g} fps)"
         self._t0: float | None = None
         self._done = False
+        self._ood = OodTally(EASED_THRESHOLD)
 
     def open(self) -> None:
         pass
@@ -217,6 +219,7 @@ class PlannedDriver:
             self._done = True
         arms, hands = self.motion.sample(t)
         u = self.motion.unfamiliarity_at(t)
+        self._ood.observe(u)
         return StreamOutput(t_s=now, arms_aa=arms, hands_aa=hands, status="ok", t_in_s=None, unfamiliarity=u)
 
     def after_tick(self) -> None:
@@ -226,7 +229,8 @@ class PlannedDriver:
         return False
 
     def ood_summary(self) -> dict[str, Any]:
-        return {}  # the trajectory's hands come from the full-context model, not the streaming prior
+        """The full-context prior's easing of the frames played so far (``predict_long``, no time filter)."""
+        return self._ood.summary(self.motion.unfamiliarity is not None, self.motion.ood_status)
 
     def counters(self) -> dict[str, Any]:
         return {"received": 0, "accepted": 0, "rejected": {}}

@@ -6,7 +6,7 @@ import math
 from collections import Counter
 from typing import Any
 
-__all__ = ["LatencyHistogram", "NodeMetrics"]
+__all__ = ["LatencyHistogram", "NodeMetrics", "OodTally", "ood_prior_status"]
 
 
 class LatencyHistogram:
@@ -87,3 +87,51 @@ class NodeMetrics:
 
     def latency_dict(self) -> dict[str, Any]:
         return {k: h.as_dict() for k, h in sorted(self.stages.items())}
+
+
+class OodTally:
+    """The out-of-distribution prior's per-tick easing weights, summarised for ``--metrics-out``'s ``ood`` object.
+
+    ``eased_threshold``: a tick counts as eased above it (:data:`b2h_robot.model.ood.EASED_THRESHOLD`).
+    """
+
+    def __init__(self, eased_threshold: float, initial: float = 0.0) -> None:
+        self.eased_threshold = float(eased_threshold)
+        self.current = float(initial)
+        self.total = 0.0
+        self.peak = 0.0
+        self.ticks = 0
+        self.eased = 0
+
+    def observe(self, u: float) -> None:
+        """One live tick eased by ``u`` (0..1)."""
+        self.current = u
+        self.total += u
+        self.peak = max(self.peak, u)
+        self.ticks += 1
+        self.eased += u > self.eased_threshold
+
+    def summary(self, enabled: bool, status: str) -> dict[str, Any]:
+        n = self.ticks
+        return {
+            "enabled": enabled,
+            "status": status,
+            "unfamiliarity": round(self.current, 4),
+            "easing": self.current > self.eased_threshold,
+            "mean": round(self.total / n, 4) if n else None,
+            "max": round(self.peak, 4),
+            "live_ticks": n,
+            "eased_ticks": self.eased,
+            "eased_share": round(self.eased / n, 4) if n else None,
+        }
+
+
+def ood_prior_status(generator: object, switched_on: bool) -> str:
+    """The prior's status line: "off: switched off ..." when the config turned it off, else the generator's own
+    (``HandGenerator.ood_status``: "on: fitted on ..." or "off: why"); "on" / "off" for a generator without one."""
+    if not switched_on:
+        return "off: switched off (stream.ood_prior = false)"
+    own = getattr(generator, "ood_status", None)
+    if own:
+        return str(own)
+    return "on" if getattr(generator, "ood", None) is not None else "off: the generator has no b2h.ood statistics"

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from b2h_robot.node.metrics import ood_prior_status
 from b2h_robot.node.stream import ArmHistory
 from b2h_robot.skeleton.joints import N_ARM, N_HAND
 from b2h_robot.skeleton.rotations import aa_to_quat, check_finite, quat_slerp, quat_to_aa
@@ -20,7 +21,8 @@ class PlannedMotion:
     """Arms and hands at ``fps`` from t = 0; :meth:`sample` interpolates, clamped to the ends."""
 
     def __init__(
-        self, arms_aa: np.ndarray, hands_aa: np.ndarray, fps: float, unfamiliarity: np.ndarray | None = None
+        self, arms_aa: np.ndarray, hands_aa: np.ndarray, fps: float, unfamiliarity: np.ndarray | None = None,
+        ood_status: str = "off: the trajectory's hands were given",
     ) -> None:
         arms = check_finite(arms_aa, "arms_aa")
         hands = check_finite(hands_aa, "hands_aa")
@@ -38,6 +40,8 @@ class PlannedMotion:
         self.unfamiliarity = None if unfamiliarity is None else np.asarray(unfamiliarity, dtype=np.float64)
         if self.unfamiliarity is not None and self.unfamiliarity.shape != (self.n_frames,):
             raise ValueError(f"unfamiliarity: expected shape ({self.n_frames},), got {self.unfamiliarity.shape}")
+        #: the prior's status as ``--metrics-out`` reports it: "on", or "off: why"
+        self.ood_status = str(ood_status)
 
     @classmethod
     def from_generator(cls, arms_aa: np.ndarray, fps: float, generator, *, ood_prior: bool = True) -> PlannedMotion:
@@ -57,8 +61,9 @@ class PlannedMotion:
             n = max(1, int(np.floor((arms.shape[0] - 1) / fps * gfps)) + 1)
             arms = quat_to_aa(hist.resample(np.arange(n) / gfps))
         hands = np.asarray(generator.predict_long(arms, ood_prior=ood_prior), dtype=np.float64)
-        u = generator.frame_unfamiliarity(arms) if ood_prior and getattr(generator, "ood", None) is not None else None
-        return cls(arms, hands, gfps, u)
+        has_ood = getattr(generator, "ood", None) is not None
+        u = generator.frame_unfamiliarity(arms) if ood_prior and has_ood else None
+        return cls(arms, hands, gfps, u, ood_prior_status(generator, ood_prior))
 
     @property
     def duration_s(self) -> float:

@@ -53,7 +53,7 @@ from typing import Protocol
 import numpy as np
 
 from b2h_robot.model.ood import EASED_THRESHOLD, note_prior_off
-from b2h_robot.node.metrics import NodeMetrics
+from b2h_robot.node.metrics import NodeMetrics, OodTally, ood_prior_status
 from b2h_robot.node.profile import LOOP_THREAD, WORKER_THREAD, StageProfile
 from b2h_robot.skeleton.anatomy import named_shape
 from b2h_robot.skeleton.joints import N_ARM, N_HAND
@@ -466,10 +466,7 @@ class StreamingInference:
             note_prior_off(where, getattr(generator, "ood_status", "the generator has no b2h.ood statistics"))
         # unsure until a window with half a window of real input has been judged: start at rest
         self._ood_target = self._ood_u = 1.0 if self.ood_on else 0.0
-        self._ood_sum = 0.0
-        self._ood_max = 0.0
-        self._ood_ticks = 0
-        self._ood_eased = 0
+        self._ood_tally = OodTally(EASED_THRESHOLD, self._ood_u)
         #: per-stage CPU accounting (``b2h-robot run --profile``); None = off
         self.profile: StageProfile | None = None
 
@@ -698,34 +695,16 @@ class StreamingInference:
         """Follow the newest window's unfamiliarity (first-order filter) and ease ``live_q`` toward rest by it."""
         u = self._ood_u + (self._ood_target - self._ood_u) * (1.0 - math.exp(-dt / self.cfg.ood_smooth_s))
         self._ood_u = u
-        self._ood_sum += u
-        self._ood_max = max(self._ood_max, u)
-        self._ood_ticks += 1
-        self._ood_eased += u > EASED_THRESHOLD
+        self._ood_tally.observe(u)
         if u >= 1.0 - 1e-6:
             return self._rest_q
         return unit_quat_slerp(live_q, self._rest_q, u) if u > 1e-6 else live_q
 
     def ood_summary(self) -> dict:
         """The out-of-distribution prior so far: on/off and why, the current value, easing, mean, max, ticks."""
-        gen_status = getattr(self.gen, "ood_status", None)
-        if not self.cfg.ood_prior:
-            status = "off: switched off (stream.ood_prior = false)"
-        else:
-            status = gen_status or ("on" if self.ood_on else "off: the generator has no b2h.ood statistics")
-        n = self._ood_ticks
-        return {
-            "enabled": self.ood_on,
-            "status": status,
-            "unfamiliarity": round(self._ood_u, 4),
-            "easing": self._ood_u > EASED_THRESHOLD,
-            "window_unfamiliarity": round(self._ood_target, 4),
-            "mean": round(self._ood_sum / n, 4) if n else None,
-            "max": round(self._ood_max, 4),
-            "live_ticks": n,
-            "eased_ticks": self._ood_eased,
-            "eased_share": round(self._ood_eased / n, 4) if n else None,
-        }
+        out = self._ood_tally.summary(self.ood_on, ood_prior_status(self.gen, self.cfg.ood_prior))
+        out["window_unfamiliarity"] = round(self._ood_target, 4)
+        return out
 
     def infer_if_due(self) -> bool:
         """Compute a new window if one is due (new input, ``infer_every_ticks`` ticks since the last).
