@@ -95,3 +95,23 @@ def test_train_cli_mmap_on_a_dataset_root(tmp_path, capsys):
     ck = torch.load(out / "last.pt", weights_only=True)
     assert ck["data"]["datasets"][0]["dataset"] == "amass"
     assert json.loads((out / "split.json").read_text())["datasets"][0]["split"].startswith("held-out subjects")
+
+
+def test_train_refuses_missing_or_unreadable_data_in_one_line(tmp_path, capsys):
+    """A user's wrong path or bad file: exit 2 and a message naming it, not a traceback."""
+    out = tmp_path / "run"
+    for extra in ([], ["--mmap"]):
+        assert main(["train", "--data", str(tmp_path / "nope"), "--out", str(out), *TINY, *extra]) == 2
+        assert f"--data: no such file or folder: {tmp_path / 'nope'}" in capsys.readouterr().err
+    (tmp_path / "empty").mkdir()
+    assert main(["train", "--data", str(tmp_path / "empty"), "--out", str(out), *TINY]) == 2
+    assert "holds no motion files" in capsys.readouterr().err
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, arms=np.zeros((10, 5, 3)))
+    for extra in ([], ["--mmap"]):
+        assert main(["train", "--data", str(bad), "--out", str(out), *TINY, *extra]) == 2
+        err = capsys.readouterr().err.splitlines()
+        assert err[-1].startswith(f"b2h-robot train: {bad}") and "Traceback" not in err
+    assert main(["train", "--data", str(tmp_path / "empty"), "--out", str(out), "--init", str(tmp_path / "x.pt"),
+                 *TINY]) == 2  # fmt: skip
+    assert "--init: no such file or folder" in capsys.readouterr().err

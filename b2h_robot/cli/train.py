@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from b2h_robot.train import args as train_args
 
@@ -40,13 +41,22 @@ def run(args: argparse.Namespace) -> int:
     if conflict:
         print(conflict, file=sys.stderr)
         return 2
+    for flag, paths in (("--data", args.data), ("--teacher", [args.teacher]), ("--init", [args.init])):
+        missing = [str(p) for p in paths if p is not None and not Path(p).exists()]
+        if missing:
+            print(f"b2h-robot train: {flag}: no such file or folder: {', '.join(missing)}", file=sys.stderr)
+            return 2
     if args.distributed or args.mmap:
         from b2h_robot.train.distributed import run_cli
 
         return run_cli(args)
     from b2h_robot.train.trainer import Trainer
 
-    split = train_args.split_from_args(args)
+    try:
+        split = train_args.split_from_args(args)
+    except (FileNotFoundError, ValueError) as e:  # an unreadable or wrong-shaped clip, an empty split
+        print(f"b2h-robot train: {e}", file=sys.stderr)
+        return 2
     trainer = Trainer(train_args.config_from_args(args), split, args.out)
     if args.resume:
         last = args.out / "last.pt"

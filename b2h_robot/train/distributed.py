@@ -314,16 +314,20 @@ def run_cli(args: Any) -> int:
             print(f"--mmap: canonical 6D windows cached in {cache} (converted once)", file=sys.stderr)
         elif distributed:
             dist.barrier()  # rank 0 builds the cache first
-        datasets = detect_datasets(args.data)
-        if datasets is not None and any(d.info.key != "body2hands" for d in datasets):
-            corpus = DatasetMmap.open_datasets(
-                datasets, cache_dir=cache, fps=args.fps, test_speakers=args.test_speakers,
-                val_speakers=getattr(args, "val_speakers", None) or None, val_fraction=args.val_fraction,
-                seed=args.seed, build_cache=main_rank, arm_input=cfg.arm_input)
-        else:
-            corpus = Body2HandsMmap.open(args.data, val_fraction=args.val_fraction, test_groups=args.test_speakers,
-                                         seed=args.seed, cache_dir=cache, build_cache=main_rank,
-                                         arm_input=cfg.arm_input)
+        try:  # a wrong path or an unreadable file: one line and exit 2 (torchrun then stops the other ranks)
+            datasets = detect_datasets(args.data)
+            if datasets is not None and any(d.info.key != "body2hands" for d in datasets):
+                corpus = DatasetMmap.open_datasets(
+                    datasets, cache_dir=cache, fps=args.fps, test_speakers=args.test_speakers,
+                    val_speakers=getattr(args, "val_speakers", None) or None, val_fraction=args.val_fraction,
+                    seed=args.seed, build_cache=main_rank, arm_input=cfg.arm_input)
+            else:
+                corpus = Body2HandsMmap.open(args.data, val_fraction=args.val_fraction, test_groups=args.test_speakers,
+                                             seed=args.seed, cache_dir=cache, build_cache=main_rank,
+                                             arm_input=cfg.arm_input)
+        except (FileNotFoundError, ValueError) as e:
+            print(f"b2h-robot train: {e}", file=sys.stderr)
+            return 2
         if distributed and main_rank:
             dist.barrier()
         print(corpus.summary(), file=sys.stderr)
