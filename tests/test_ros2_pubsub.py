@@ -193,6 +193,7 @@ def test_source_maps_independent_publisher_through_arm_profile(domain):
         {"sec": 100, "nanosec": 350_000_000, "frame_id": "", "name": ["wheel_left"], "position": [3.0]},
         {"sec": 100, "nanosec": 400_000_000, "frame_id": "", "name": ["LElbowRoll", "RElbowRoll"], "position": [0.1]},
         {"sec": 100, "nanosec": 450_000_000, "frame_id": "", "name": ["RElbowRoll"], "position": [float("nan")]},
+        {"sec": 100, "nanosec": 500_000_000, "frame_id": "", "name": ["RElbowRoll"], "position": [1e200]},
         {"sec": 0, "nanosec": 0, "frame_id": "", "name": ["RElbowRoll"], "position": [0.2]},
     ]
     source = source_from_uri(f"ros2:joint_states?arm=nao&domain={domain}&ns=/nao1")
@@ -211,8 +212,8 @@ def test_source_maps_independent_publisher_through_arm_profile(domain):
         counters = source.counters.as_dict()
     finally:
         source.close()
-    assert counters == {"received": 6, "accepted": 3,
-                        "rejected": {"no_arm_joints": 1, "length_mismatch": 1, "non_finite": 1}}
+    assert counters == {"received": 7, "accepted": 3,
+                        "rejected": {"no_arm_joints": 1, "length_mismatch": 1, "non_finite": 1, "out_of_range": 1}}
     assert [f.t_s for f in frames[:2]] == [pytest.approx(100.25), pytest.approx(100.3)]
     np.testing.assert_allclose(frames[0].arms_aa, arm.to_canonical(full), atol=1e-12)
     np.testing.assert_allclose(frames[1].arms_aa, arm.to_canonical({**full, "LShoulderPitch": 1.1}), atol=1e-12)

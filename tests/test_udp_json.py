@@ -105,6 +105,12 @@ BAD = [
     (b'{"t": 1.0, "joints": {"LShoulderPitch": 1.0}}', "no_arm_profile"),
     (b'{"t": 1.0, "arms": [], "joints": {}}', "ambiguous"),
     (b'{"t": 1.0, "arms": ' + b"[" * 5000 + b"]" * 5000 + b"}", "oversized"),
+    # numbers no rotation survives: each used to raise out of poll() and stop the node
+    (b'{"t": 1.0, "arms": [[1e155, 0, 0], [0,0,0], [0,0,0], [0,0,0], [0,0,0], [0,0,0]]}', "out_of_range"),
+    (b'{"t": 1.0, "arms": [[1001, 0, 0], [0,0,0], [0,0,0], [0,0,0], [0,0,0], [0,0,0]]}', "out_of_range"),
+    (b'{"t": 1.0, "arms": [[1' + b"0" * 400 + b', 0, 0], [0,0,0], [0,0,0], [0,0,0], [0,0,0], [0,0,0]]}', "non_finite"),
+    (b'{"t": 1' + b"0" * 400 + b', "arms": []}', "bad_t"),
+    (b'{"t": 1' + b"0" * 4400 + b', "arms": []}', "bad_json"),  # past Python's 4300-digit int limit
 ]
 
 
@@ -132,16 +138,24 @@ def test_bad_joint_values_with_a_profile():
         tx.sendto(b'{"t": 1.0, "joints": {"LShoulderPitch": "up"}}', src.address)
         tx.sendto(b'{"t": 1.0, "joints": {"LShoulderPitch": NaN}}', src.address)
         tx.sendto(b'{"t": 1.0, "joints": [1, 2]}', src.address)
-        _poll(src, 0, timeout_s=0.05)
+        tx.sendto(b'{"t": 1.0, "joints": {"LShoulderPitch": 1e200}}', src.address)
+        tx.sendto(b'{"t": 1.0, "joints": {"LShoulderPitch": 1' + b"0" * 400 + b"}}", src.address)
+        tx.sendto(b'{"t": 2.0, "joints": {"LShoulderPitch": 0.5}}', src.address)
+        frames = _poll(src, 1)
     finally:
         tx.close()
         src.close()
-    assert dict(src.counters.rejected) == {"bad_joints": 2, "non_finite": 1}
+    assert dict(src.counters.rejected) == {"bad_joints": 2, "non_finite": 2, "out_of_range": 1}
+    # the refused values never reached the joint state: the good datagram after them is the profile's pose
+    assert len(frames) == 1 and frames[0].t_s == 2.0
+    np.testing.assert_allclose(frames[0].arms_aa, load_arm_profile("nao").to_canonical({"LShoulderPitch": 0.5}))
 
 
 def test_uri_errors_name_the_parameter():
     with pytest.raises(UriError, match="max_datagram_bytes"):
         make_source("udp://127.0.0.1:0?max_datagram_bytes=lots")
+    with pytest.raises(ValueError, match="max_datagram_bytes must be 16 to 65507"):  # was a MemoryError in poll()
+        make_source("udp://127.0.0.1:0?max_datagram_bytes=99999999999")
     with pytest.raises(UriError, match="unknown parameter 'bogus'"):
         make_source("udp://127.0.0.1:0?bogus=1")
     with pytest.raises(UriError, match="port"):

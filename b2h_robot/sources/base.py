@@ -15,6 +15,22 @@ from typing import Any
 
 import numpy as np
 
+#: The largest joint angle or axis-angle component a source accepts, radians (about 160 turns).  Beyond it a
+#: value is a sender's bug, not a pose, and rotations of it lose their precision (rejected as ``out_of_range``).
+MAX_ABS_ANGLE_RAD = 1000.0
+
+
+def angle_reject_reason(x: object) -> str | None:
+    """Why a received angle (radians) is refused: ``"non_finite"`` (NaN, inf, an integer too large for a float),
+    ``"out_of_range"`` (beyond :data:`MAX_ABS_ANGLE_RAD`); None for a usable one.  The caller checks the type."""
+    try:
+        f = float(x)  # type: ignore[arg-type]
+    except OverflowError:
+        return "non_finite"
+    if f != f or f in (float("inf"), float("-inf")):
+        return "non_finite"
+    return "out_of_range" if abs(f) > MAX_ABS_ANGLE_RAD else None
+
 
 @dataclass(frozen=True)
 class ArmFrame:

@@ -20,14 +20,13 @@ profile reads).
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Any
 
 from b2h_robot.common.uri import UriError, parse_uri, uri_value_errors
 from b2h_robot.ros2.endpoint import NODE_PARAMS, Ros2Endpoint, node_kwargs
 from b2h_robot.sources.arm_profile import load_arm_profile
-from b2h_robot.sources.base import ArmFrame, Source
+from b2h_robot.sources.base import ArmFrame, Source, angle_reject_reason
 
 STAMPS = ("header", "arrival")
 _PARAMS: dict[str, tuple[type, Any]] = {
@@ -111,9 +110,11 @@ class Ros2Source(Ros2Endpoint, Source):
         if not update:
             self.counters.reject("no_arm_joints")
             return None
-        if not all(math.isfinite(v) for v in update.values()):
-            self.counters.reject("non_finite")
-            return None
+        for v in update.values():
+            why = angle_reject_reason(v)
+            if why is not None:
+                self.counters.reject(why)  # the joint state keeps its last good values
+                return None
         self._state.update(update)
         stamp = msg.header.stamp
         if self.stamp == "header" and (stamp.sec != 0 or stamp.nanosec != 0):

@@ -26,7 +26,7 @@ import numpy as np
 from b2h_robot.common.uri import parse_host_port, parse_uri
 from b2h_robot.skeleton.joints import N_ARM
 from b2h_robot.sources.arm_profile import ArmProfile, load_arm_profile
-from b2h_robot.sources.base import ArmFrame
+from b2h_robot.sources.base import ArmFrame, angle_reject_reason
 from b2h_robot.sources.udp_socket import UdpSource
 
 __all__ = ["UdpJsonSource", "from_uri", "DEFAULT_HOST", "DEFAULT_PORT", "DEFAULT_MAX_DATAGRAM_BYTES"]
@@ -44,7 +44,12 @@ class _Reject(Exception):
 
 
 def _finite_number(x: object) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+    if not isinstance(x, (int, float)) or isinstance(x, bool):
+        return False
+    try:
+        return math.isfinite(x)
+    except OverflowError:  # an integer too large for a float
+        return False
 
 
 class UdpJsonSource(UdpSource):
@@ -85,7 +90,7 @@ class UdpJsonSource(UdpSource):
             raise _Reject("not_utf8") from None
         try:
             obj = json.loads(text)
-        except (json.JSONDecodeError, RecursionError):
+        except (ValueError, RecursionError):  # JSONDecodeError, or an integer of more than 4300 digits
             raise _Reject("bad_json") from None
         if not isinstance(obj, dict):
             raise _Reject("not_object")
@@ -112,8 +117,9 @@ class UdpJsonSource(UdpSource):
             for x in v:
                 if isinstance(x, bool) or not isinstance(x, (int, float)):
                     raise _Reject("bad_arms")
-                if not math.isfinite(x):
-                    raise _Reject("non_finite")
+                why = angle_reject_reason(x)
+                if why is not None:
+                    raise _Reject(why)
             rows.append(v)
         return np.asarray(rows, dtype=np.float64)
 
@@ -126,8 +132,9 @@ class UdpJsonSource(UdpSource):
         for k, v in joints.items():
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise _Reject("bad_joints")
-            if not math.isfinite(v):
-                raise _Reject("non_finite")
+            why = angle_reject_reason(v)
+            if why is not None:
+                raise _Reject(why)
             if k in self._state:
                 update[k] = float(v)
             else:

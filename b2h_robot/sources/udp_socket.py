@@ -8,10 +8,12 @@ import time
 
 from b2h_robot.sources.base import Source
 
-__all__ = ["UdpReceiver", "UdpSource", "DEFAULT_MAX_DATAGRAM_BYTES", "DEFAULT_MAX_DATAGRAMS_PER_POLL"]
+__all__ = ["UdpReceiver", "UdpSource", "DEFAULT_MAX_DATAGRAM_BYTES", "DEFAULT_MAX_DATAGRAMS_PER_POLL", "MAX_UDP_PAYLOAD_BYTES"]
 
 DEFAULT_MAX_DATAGRAM_BYTES = 16384
 DEFAULT_MAX_DATAGRAMS_PER_POLL = 2048
+#: the largest payload of a UDP datagram over IPv4 (65535 less the IP and UDP headers)
+MAX_UDP_PAYLOAD_BYTES = 65507
 
 
 class UdpReceiver:
@@ -26,8 +28,9 @@ class UdpReceiver:
         max_datagrams_per_poll: int = DEFAULT_MAX_DATAGRAMS_PER_POLL,
         rcvbuf_bytes: int = 1 << 20,
     ) -> None:
-        if max_datagram_bytes < 16:
-            raise ValueError(f"max_datagram_bytes must be >= 16, got {max_datagram_bytes}")
+        if not 16 <= max_datagram_bytes <= MAX_UDP_PAYLOAD_BYTES:
+            raise ValueError(f"max_datagram_bytes must be 16 to {MAX_UDP_PAYLOAD_BYTES} (the largest UDP payload), "
+                             f"got {max_datagram_bytes}")  # fmt: skip
         if max_datagrams_per_poll < 1:
             raise ValueError(f"max_datagrams_per_poll must be >= 1, got {max_datagrams_per_poll}")
         self.host, self.port = host, port
