@@ -8,7 +8,9 @@ import time
 
 from b2h_robot.sources.base import Source
 
-__all__ = ["UdpReceiver", "UdpSource", "DEFAULT_MAX_DATAGRAM_BYTES", "DEFAULT_MAX_DATAGRAMS_PER_POLL", "MAX_UDP_PAYLOAD_BYTES"]
+__all__ = [
+    "UdpReceiver", "UdpSource", "DEFAULT_MAX_DATAGRAM_BYTES", "DEFAULT_MAX_DATAGRAMS_PER_POLL", "MAX_UDP_PAYLOAD_BYTES",
+]
 
 DEFAULT_MAX_DATAGRAM_BYTES = 16384
 DEFAULT_MAX_DATAGRAMS_PER_POLL = 2048
