@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from b2h_robot.skeleton.anatomy import compose_hand
+from b2h_robot.skeleton.anatomy import RELAXED_FLEX_DEG, compose_hand
 from b2h_robot.skeleton.body import ARM_OFFSETS_LEFT_M
 from b2h_robot.skeleton.hand import mirror_aa
 from b2h_robot.skeleton.rotations import aa_to_matrix, axis_rotation, matrix_to_aa
@@ -146,8 +146,9 @@ def _shape(flex: list[list[float]], spread: list[float]) -> np.ndarray:
 
 
 HAND_SHAPES: dict[str, np.ndarray] = {
-    # hanging at rest: a gentle cascade, more curl toward the little finger
-    "relaxed": _shape([[10, 12, 10], [20, 25, 12], [24, 30, 14], [28, 34, 16], [32, 38, 18]], [0, 2, 0, -2, -4]),
+    # at rest: the published resting hand of skeleton.anatomy (the one relaxed hand of the project: a flexion
+    # cascade toward the little finger, the thumb beside the index), no spread
+    "relaxed": _shape(RELAXED_FLEX_DEG.tolist(), [0, 0, 0, 0, 0]),
     # presenting / open palm: fingers straight and spread, thumb out
     "open": _shape([[0, 5, 5], [5, 5, 3], [4, 4, 2], [5, 5, 3], [6, 6, 3]], [28, 12, 0, -8, -16]),
     # flat blade (iconic: cutting, levels, walls)

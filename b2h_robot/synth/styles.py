@@ -157,7 +157,7 @@ def sample_styles(n: int, seed: int, *, shape_strength: tuple[float, float] = SH
                 beat_shape=str(rng.choice(BEAT_SHAPES)),
                 iconic_shapes=tuple(str(s) for s in rng.choice(ICONIC_SHAPES, size=2, replace=False)),
                 kind_weights=tuple(float(np.round(w, 4)) for w in weights),
-                finger_tension_deg=float(np.round(rng.uniform(-4.0, 12.0), 2)),
+                finger_tension_deg=float(np.round(rng.uniform(-8.0, 8.0), 2)),
                 spread_scale=float(np.round(rng.uniform(0.6, 1.3), 3)),
                 rest_mean_s=float(np.round(np.exp(rng.uniform(np.log(0.3), np.log(3.0))), 2)),
                 unit_mean_gestures=float(np.round(rng.uniform(2.0, 5.5), 2)),
