@@ -56,12 +56,13 @@ def test_shards_partition_every_global_batch():
         shard_batches(batches, 2, 2)
 
 
-def test_distributed_needs_torchrun(tmp_path, monkeypatch):
+def test_distributed_needs_torchrun(tmp_path, monkeypatch, capsys):
     for k in ("RANK", "WORLD_SIZE", "MASTER_ADDR", "MASTER_PORT"):
         monkeypatch.delenv(k, raising=False)
     save_clip(_clip(0), tmp_path / "c.npz")
-    with pytest.raises(RuntimeError, match="torchrun"):
-        main(["train", "--distributed", "--data", str(tmp_path / "c.npz"), "--out", str(tmp_path / "o"), *TINY])
+    argv = ["train", "--distributed", "--data", str(tmp_path / "c.npz"), "--out", str(tmp_path / "o"), *TINY]
+    assert main(argv) == 2  # one line, no traceback
+    assert "torchrun" in capsys.readouterr().err
 
 
 def test_two_processes_train_identically_and_resume_at_world_size_one(tmp_path):

@@ -116,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
     from b2h_robot.node.build import load_generator
     from b2h_robot.node.config import load_config
     from b2h_robot.node.log import setup_logging
-    from b2h_robot.node.loop import LoopConfig, Node, StreamDriver
+    from b2h_robot.node.loop import RATE_RANGE_HZ, LoopConfig, Node, StreamDriver
     from b2h_robot.node.stream import StreamingInference
     from b2h_robot.sim._mj import available as mujoco_available
     from b2h_robot.sinks.record import RecordSink
@@ -125,12 +125,16 @@ def run(args: argparse.Namespace) -> int:
     from b2h_robot.sources.replay import ReplaySource
 
     t_start = time.perf_counter()
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    setup_logging("warning", "text")
     if not 1.0 <= args.seconds <= 600:
         print(f"b2h-robot demo: --seconds must be in [1, 600], got {args.seconds}", file=sys.stderr)
         return 2
+    lo, hi = RATE_RANGE_HZ
+    if not lo <= args.rate <= hi:  # the bounds of [node] rate_hz (b2h-robot run)
+        print(f"b2h-robot demo: --rate must be a number of Hz in [{lo:g}, {hi:g}], got {args.rate}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    setup_logging("warning", "text")
     cfg = load_config(None)  # the default stream settings (lookahead, blending, stall handling)
     clip = demo_clip(args.seconds)
     input_path = save_clip(clip, out / "input_arms.npz")

@@ -10,14 +10,31 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import pickle
 import pkgutil
 import sys
+import zipfile
 from types import ModuleType
 
 import b2h_robot
 import b2h_robot.cli as _cli_pkg
 
 _SKIP = {"main"}
+
+#: What a user's input raises (a missing, unwritable or unreadable file, a wrong value, a file that is not what its
+#: name says): one line naming it and exit 2, not a traceback.  ``B2H_TRACEBACK=1`` re-raises to show where.
+_USER_ERRORS = (OSError, ValueError, EOFError, RuntimeError, pickle.UnpicklingError, zipfile.BadZipFile)
+TRACEBACK_ENV = "B2H_TRACEBACK"
+
+
+def _user_error(e: BaseException) -> str | None:
+    """The one-line message for an error a user's input caused (None: a bug; let it show its traceback)."""
+    if not (isinstance(e, _USER_ERRORS) or type(e).__module__.startswith("onnxruntime")):
+        return None
+    text = str(e).strip() or type(e).__name__
+    plain = isinstance(e, (OSError, ValueError)) and not isinstance(e, UnicodeError)
+    return text if plain else f"{type(e).__name__}: {text}"
 
 
 def _command_modules() -> list[ModuleType]:
@@ -62,6 +79,13 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except Exception as e:
+        msg = _user_error(e)
+        if msg is None or os.environ.get(TRACEBACK_ENV):
+            raise
+        print(f"b2h-robot {args.command}: {msg}", file=sys.stderr)
+        print(f"  ({TRACEBACK_ENV}=1 shows the traceback)", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

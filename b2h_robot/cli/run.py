@@ -127,6 +127,15 @@ def run(args: argparse.Namespace) -> int:
         log_event("signal", signal=signal.Signals(signum).name)
         node.stop()
 
+    from b2h_robot.common.paths import check_output_path
+
+    try:  # refused before the run, not after it (the metrics and the profile would be lost)
+        for flag, path in (("--metrics-out", args.metrics_out), ("--profile", args.profile)):
+            if path:
+                check_output_path(path, flag)
+    except ValueError as e:
+        print(f"b2h-robot run: {e}", file=sys.stderr)
+        return 2
     profile = node.enable_profile() if args.profile else None
     signal.signal(signal.SIGINT, _stop)
     signal.signal(signal.SIGTERM, _stop)
@@ -136,7 +145,7 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         metrics = node.run()
-    except OSError as e:  # e.g. a port that cannot be bound
+    except (OSError, ValueError) as e:  # e.g. a port that cannot be bound, a sink's file or option refused at open
         print(f"b2h-robot run: {e}", file=sys.stderr)
         return 2
     except BusError as e:  # a servo hand that cannot be opened or is not fit to move (the message says why)

@@ -108,8 +108,12 @@ def save_clip(clip: Clip, path: str | Path) -> Path:
             raise ClipFormatError(f"{path}: extra key {k!r} clashes with a reserved clip key")
         arrays[k] = np.asarray(v)
     tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez_compressed(tmp, **arrays)
-    tmp.replace(path)
+    try:
+        np.savez_compressed(tmp, **arrays)
+        tmp.replace(path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)  # no half-written file left beside the path
+        raise
     return path
 
 

@@ -328,6 +328,8 @@ class Node:
                 s.close()
             except Exception as e:  # noqa: BLE001
                 log_event("sink_close_failed", logging.ERROR, sink=s.name, error=repr(e))
+                if self.failed is None:  # a recording that could not be saved is a failed run (exit 1)
+                    self.failed = f"sink {s.name} close: {e!r}"
         self._opened = []
         try:
             self.driver.close()

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from b2h_robot.common.paths import check_output_path
 from b2h_robot.common.uri import UriError, parse_uri
 from b2h_robot.formats.clip import Clip, save_clip
 from b2h_robot.sinks.base import NodeFrame, Sink
@@ -54,7 +55,7 @@ class RecordSink(Sink):
         self.fps = float(rate_hz)
 
     def open(self) -> None:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        check_output_path(self.path, self.name)  # refused now, not when the session's frames are saved
 
     def write(self, frame: NodeFrame) -> None:
         n = len(self._t)
@@ -125,6 +126,8 @@ def from_uri(uri: str) -> Sink:
         for h in names:
             load_hand_profile(h.strip())  # a clear error now for an unknown profile
     hands = tuple(dict.fromkeys(h.strip() for h in names))
+    if Path(p.rest).suffix.lower() not in (".npz", ".mcap"):
+        raise UriError(f"{uri}: a record path ends in .npz (a clip) or .mcap (ROS 2 messages), got {p.rest!r}")
     if Path(p.rest).suffix.lower() == ".mcap":
         from b2h_robot.sinks.record_mcap import McapRecordSink
 

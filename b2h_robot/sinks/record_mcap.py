@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from b2h_robot.common.paths import check_output_path
 from b2h_robot.formats import ros2_bag as bag
 from b2h_robot.sinks.base import NodeFrame, Sink
 
@@ -78,7 +79,7 @@ class McapRecordSink(Sink):
             from mcap_ros2.writer import Writer
         except ImportError as e:
             raise ImportError(f"record:{self.path}: MCAP recordings need the mcap libraries: {bag.EXTRA_HINT}") from e
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        check_output_path(self.path, self.name)
         self._file = self.path.open("wb")
         self._writer = Writer(self._file)
         for dt in (bag.TF_MESSAGE, bag.JOINT_STATE, bag.DIAGNOSTIC_ARRAY):

@@ -26,6 +26,7 @@ captured on request (:meth:`VmcSource.request_calibration`, SIGUSR1 to ``b2h-rob
 from __future__ import annotations
 
 import json
+import logging
 import math
 import struct
 from dataclasses import dataclass
@@ -33,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from b2h_robot.common.paths import check_output_path
 from b2h_robot.common.uri import parse_host_port, parse_uri
 from b2h_robot.skeleton.rotations import quat_conjugate, quat_multiply, unit_quat_to_aa, unit_quats_to_aa_floats
 from b2h_robot.sources.base import ArmFrame
@@ -259,6 +261,8 @@ class VmcSource(UdpSource):
         self._plain_arrival: float | None = None  # arrival of the last plain (unbundled) bone message
         self._calib_requested = False
         self.calibration: VmcCalibration | None = None
+        #: why the last captured calibration could not be written to ``calibration_out`` (None: saved or not asked)
+        self.calibration_save_error: str | None = None
         self._P = np.tile(_IDENTITY_Q, (6, 1))
         self._P_inv = self._P.copy()
         self._R_inv = self._P.copy()
@@ -268,6 +272,11 @@ class VmcSource(UdpSource):
         self._layout: _BundleLayout | None = None
         self._layout_hit = False
         self._futile_layouts = 0
+
+    def open(self) -> None:
+        if self.calibration_out is not None:  # refused at start, not when the performer stands in the T-pose
+            check_output_path(self.calibration_out, "calibration_out")
+        super().open()
 
     # -- calibration -------------------------------------------------------------------------------
 
@@ -294,7 +303,11 @@ class VmcSource(UdpSource):
         calib = VmcCalibration(rest)
         self.set_calibration(calib)
         if self.calibration_out is not None:
-            calib.save(self.calibration_out)
+            try:
+                calib.save(self.calibration_out)
+            except OSError as e:  # the calibration is in use all the same; only the file is missing
+                self.calibration_save_error = f"calibration_out={self.calibration_out}: {e}"
+                logging.getLogger(__name__).error("vmc: calibration captured but not saved: %s", e)
         return calib
 
     # -- decoding ----------------------------------------------------------------------------------

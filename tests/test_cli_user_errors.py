@@ -1,0 +1,101 @@
+"""A user's mistake is one line and an exit code, never a traceback; what a run writes is checked before the run
+(a recording, the metrics, a calibration), and a recording that still cannot be saved fails the run."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from b2h_robot.cli.main import TRACEBACK_ENV, main
+from b2h_robot.common.paths import check_output_path
+from b2h_robot.formats.clip import Clip, save_clip
+
+
+def _clip(tmp_path):
+    t = np.arange(60) / 30.0
+    arms = np.zeros((60, 6, 3))
+    arms[:, 2, 2] = -1.0 + 0.3 * np.sin(t)
+    return save_clip(Clip(fps=30.0, arms=arms, hands=np.zeros((60, 2, 16, 3))), tmp_path / "in.npz")
+
+
+def _run(tmp_path, *extra: str) -> int:
+    return main(["run", "--source", f"replay:{_clip(tmp_path)}?speed=0", "--duration", "1", "--log-level", "error",
+                 *extra])  # fmt: skip
+
+
+def test_output_paths_are_checked_before_the_run(tmp_path, capsys):
+    (tmp_path / "folder.npz").mkdir()
+    cases = [
+        (["--sink", f"record:{tmp_path / 'folder.npz'}"], "is a folder"),
+        (["--sink", f"record:{tmp_path / 'out.txt'}"], "ends in .npz (a clip) or .mcap"),
+        (["--sink", f"record:{tmp_path / 'in.npz' / 'x.npz'}"], "cannot create the folder"),  # a file as folder
+        (["--sink", f"record:{tmp_path / 'ok.npz'}", "--metrics-out", str(tmp_path / "folder.npz")], "--metrics-out"),
+        (["--sink", f"record:{tmp_path / 'ok.npz'}", "--profile", str(tmp_path / "folder.npz")], "--profile"),
+    ]
+    for extra, words in cases:
+        assert _run(tmp_path, *extra) == 2, extra
+        err = capsys.readouterr().err
+        assert words in err and "Traceback" not in err, (extra, err)
+    assert not (tmp_path / "ok.npz").exists()  # refused before any frame was made
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["folder.npz", "in.npz"]  # no probe or temporary file
+
+
+def test_check_output_path_makes_the_folder_and_leaves_nothing(tmp_path):
+    p = check_output_path(tmp_path / "a" / "b" / "rec.npz", "record:x")
+    assert p.parent.is_dir() and list(p.parent.iterdir()) == []
+    # a folder where no file can be made, even by root (permission bits would not stop root): Linux's /proc
+    with pytest.raises(ValueError, match=r"record:x: cannot write in /proc"):
+        check_output_path("/proc/b2h-rec.npz", "record:x")
+
+
+def test_a_recording_that_cannot_be_saved_fails_the_run(tmp_path, monkeypatch):
+    """A sink whose close() fails (disk full, the folder removed during the run): exit 1, metrics name it."""
+    import b2h_robot.sinks.record as record
+
+    def full_disk(*_a, **_k):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(record, "save_clip", full_disk)
+    metrics = tmp_path / "m.json"
+    assert _run(tmp_path, "--sink", f"record:{tmp_path / 'rec.npz'}", "--metrics-out", str(metrics)) == 1
+    m = json.loads(metrics.read_text())
+    assert m["failed"].startswith(f"sink record:{tmp_path / 'rec.npz'} close:") and "No space left" in m["failed"]
+
+
+def test_save_clip_leaves_no_temporary_file_when_it_fails(tmp_path):
+    (tmp_path / "taken.npz").mkdir()  # replace() onto a folder fails after the temporary file was written
+    with pytest.raises(OSError):
+        save_clip(Clip(fps=30.0, arms=np.zeros((5, 6, 3))), tmp_path / "taken.npz")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["taken.npz"]
+
+
+def test_vmc_calibration_out_is_checked_when_the_source_opens(tmp_path):
+    from b2h_robot.sources.registry import make_source
+
+    (tmp_path / "calib.json").mkdir()
+    src = make_source(f"vmc://127.0.0.1:0?calibration_out={tmp_path / 'calib.json'}")
+    with pytest.raises(ValueError, match="calibration_out: .* is a folder"):
+        src.open()
+    src.close()
+
+
+def test_bad_files_and_values_are_one_line_and_exit_2(tmp_path, capsys, monkeypatch):
+    garbage = tmp_path / "garbage.onnx"
+    garbage.write_bytes(b"not a model")
+    calls = [
+        (["info", "--model", str(garbage)], "InvalidProtobuf"),
+        (["eval", "--data", str(tmp_path / "nope.npz"), "--lookahead", "off"], "no such file or folder"),
+        (["export", str(tmp_path / "nope.pt"), "--out", str(tmp_path / "x.onnx")], "not found"),
+        (["hw", "ping", "--port", "/dev/ttyNOPE", "--hand", "no_such_hand"], "unknown hand profile 'no_such_hand'"),
+        (["demo", "--no-sim", "--out", str(tmp_path / "d"), "--rate", "0"], "--rate must be a number of Hz"),
+    ]
+    for argv, words in calls:
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert words in err and "Traceback" not in err, (argv, err)
+        assert f"\nb2h-robot {argv[0]}: " in "\n" + err, err  # (eval prints the model's licence line first)
+    monkeypatch.setenv(TRACEBACK_ENV, "1")  # for a bug report: the traceback back
+    with pytest.raises(Exception, match="INVALID_PROTOBUF"):
+        main(["info", "--model", str(garbage)])
