@@ -95,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
                         "a model file at one window per model frame)")
     p.add_argument("--blend-ticks", default="0", metavar="B[,B...]",
                    help="comma list of stream.blend_ticks values, ticks (0 = the node's default: max(2, k), "
-                        "1.025 times that with speculation)")
+                        "1.05 times that with speculation)")
     p.add_argument("--data", nargs="+", default=None, help="held-out clips/folders (default: procedural speakers)")
     p.add_argument("--clips", type=int, default=3)
     p.add_argument("--seconds", type=float, default=30.0)
