@@ -133,3 +133,24 @@ def test_uri_and_errors(tmp_path):
     s.close()
     with pytest.raises(ClipFormatError, match="no /tf messages"):
         read_motion(empty)
+
+
+def test_a_recording_cut_off_by_a_crash_reads_up_to_the_cut(tmp_path, gesture_clip):
+    """A node killed mid-run leaves an MCAP without its summary (and a half-written last record): the poses before
+    the cut are read, at the recorded rate, and meta["truncated"] says so; replay and convert take it."""
+    mcap, npz = _record(tmp_path, gesture_clip)
+    ref = load_clip(npz)
+    data = mcap.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) * 2 // 3])  # the summary and a third of the messages gone, mid-record
+    back = read_motion(cut)
+    assert "truncated" in back.meta and "read up to it" in back.meta["truncated"]
+    assert back.fps == 30 and 0.4 * ref.n_frames < back.n_frames < 0.8 * ref.n_frames
+    np.testing.assert_allclose(back.arms, ref.arms[: back.n_frames], atol=1e-5)
+    out = tmp_path / "cut.npz"
+    assert main(["convert", str(cut), "--out", str(out)]) == 0
+    assert load_clip(out).n_frames == back.n_frames
+    # a file that is damaged from its start is still refused, naming the file
+    (tmp_path / "junk.mcap").write_bytes(data[:20] + b"\xff" * 200)
+    with pytest.raises(ClipFormatError, match="junk.mcap: not a readable MCAP recording"):
+        read_motion(tmp_path / "junk.mcap")

@@ -224,44 +224,97 @@ def read_mcap_motion(path: str | Path) -> Clip:
     """The input arms and predicted hands of a recording (its ``/tf`` messages) as a clip at the recorded rate.
 
     ``extra["t_s"]`` holds each pose's stamp relative to the first (s) and every recorded hand's commands are
-    in ``extra["robot_<hand>"]`` (rad) with their joint names in ``meta``, as in a ``.npz`` recording.
+    in ``extra["robot_<hand>"]`` (rad) with their joint names in ``meta``, as in a ``.npz`` recording.  A recording
+    cut off (the node killed, the disk full) has no summary at its end and a half-written last record: it is read
+    from its start up to the cut, and ``meta["truncated"]`` says so.
     """
     path = Path(path)
     make_reader, DecoderFactory = _mcap_reader()
-    t_ns, arms, hands = [], [], []
-    robot: dict[str, list[tuple[int, np.ndarray]]] = {}
-    names: dict[str, list[str]] = {}
-    fps = None
     try:
         with path.open("rb") as f:
             reader = make_reader(f, decoder_factories=[DecoderFactory()])
+            fps = None
             for rec in reader.iter_metadata():
                 if rec.name == METADATA_NAME and "fps" in rec.metadata:
                     fps = float(rec.metadata["fps"])
-            for _schema, channel, message, msg in reader.iter_decoded_messages():
-                if channel.topic == TOPIC_TF:
-                    pairs = [
-                        (tr.child_frame_id, np.array([tr.transform.rotation.x, tr.transform.rotation.y,
-                                                      tr.transform.rotation.z, tr.transform.rotation.w]))
-                        for tr in msg.transforms
-                    ]  # fmt: skip
-                    a, h, found = pose_from_transforms(pairs)
-                    if found != N_POSE_FRAMES:
-                        raise ClipFormatError(
-                            f"{path}: a /tf message at log time {message.log_time} ns holds {found} of the "
-                            f"{N_POSE_FRAMES} arm and hand frames; not a b2h-robot recording"
-                        )
-                    t_ns.append(message.log_time)
-                    arms.append(a)
-                    hands.append(h)
-                elif channel.topic.startswith("/b2h/") and channel.topic.endswith("/joint_states"):
-                    hand = channel.topic[len("/b2h/") : -len("/joint_states")]
-                    names.setdefault(hand, list(msg.name))
-                    robot.setdefault(hand, []).append((message.log_time, np.array(msg.position, dtype=np.float64)))
+            return _motion_clip(path, reader.iter_decoded_messages(), fps)
     except ClipFormatError:
         raise
     except Exception as e:  # the mcap reader's errors: truncated file, bad magic, bad CRC, bad CDR
-        raise ClipFormatError(f"{path}: not a readable MCAP recording ({type(e).__name__}: {e})") from None
+        first_error = f"{type(e).__name__}: {e}"
+    try:
+        with path.open("rb") as f:
+            found: dict[str, Any] = {}
+            clip = _motion_clip(path, _records_up_to_a_cut(f, DecoderFactory(), found), None, found)
+    except Exception:  # noqa: BLE001 - not even its start is a b2h-robot recording: the first reader's words
+        clip = None
+    if clip is None or "truncated" not in clip.meta:
+        raise ClipFormatError(f"{path}: not a readable MCAP recording ({first_error})") from None
+    return clip
+
+
+def _records_up_to_a_cut(f: Any, factory: Any, found: dict[str, Any]) -> Any:
+    """Decoded messages ``(schema, channel, message, msg)`` of an MCAP stream read record by record from its start,
+    until its end or the first damaged record (``found["cut"]`` then says what stopped it); ``found["fps"]``: the
+    recorded rate from its metadata record."""
+    from mcap.records import Channel, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader
+
+    schemas: dict[int, Any] = {}
+    channels: dict[int, Any] = {}
+    decoders: dict[int, Any] = {}
+    records = iter(StreamReader(f).records)
+    while True:
+        try:
+            rec = next(records)
+        except StopIteration:
+            return
+        except Exception as e:  # noqa: BLE001 - the cut: a record that ends early or was half written
+            found["cut"] = type(e).__name__ + (f": {e}" if str(e) else "")
+            return
+        if isinstance(rec, Schema):
+            schemas[rec.id] = rec
+        elif isinstance(rec, Channel):
+            channels[rec.id] = rec
+        elif isinstance(rec, Metadata) and rec.name == METADATA_NAME and "fps" in rec.metadata:
+            found["fps"] = float(rec.metadata["fps"])
+        elif isinstance(rec, Message) and rec.channel_id in channels:
+            ch = channels[rec.channel_id]
+            schema = schemas.get(ch.schema_id)
+            if ch.id not in decoders:
+                decoders[ch.id] = factory.decoder_for(ch.message_encoding, schema)
+            yield schema, ch, rec, decoders[ch.id](rec.data)
+
+
+def _motion_clip(path: Path, messages: Any, fps: float | None, found: dict[str, Any] | None = None) -> Clip:
+    """The clip of decoded MCAP ``messages``; ``found``: what :func:`_records_up_to_a_cut` learnt (rate, cut)."""
+    t_ns, arms, hands = [], [], []
+    robot: dict[str, list[tuple[int, np.ndarray]]] = {}
+    names: dict[str, list[str]] = {}
+    for _schema, channel, message, msg in messages:
+        if channel.topic == TOPIC_TF:
+            pairs = [
+                (tr.child_frame_id, np.array([tr.transform.rotation.x, tr.transform.rotation.y,
+                                              tr.transform.rotation.z, tr.transform.rotation.w]))
+                for tr in msg.transforms
+            ]  # fmt: skip
+            a, h, n_found = pose_from_transforms(pairs)
+            if n_found != N_POSE_FRAMES:
+                raise ClipFormatError(
+                    f"{path}: a /tf message at log time {message.log_time} ns holds {n_found} of the "
+                    f"{N_POSE_FRAMES} arm and hand frames; not a b2h-robot recording"
+                )
+            t_ns.append(message.log_time)
+            arms.append(a)
+            hands.append(h)
+        elif channel.topic.startswith("/b2h/") and channel.topic.endswith("/joint_states"):
+            hand = channel.topic[len("/b2h/") : -len("/joint_states")]
+            names.setdefault(hand, list(msg.name))
+            robot.setdefault(hand, []).append((message.log_time, np.array(msg.position, dtype=np.float64)))
+    cut = None
+    if found is not None:
+        fps = found.get("fps", fps)
+        cut = found.get("cut")
     if not t_ns:
         raise ClipFormatError(f"{path}: no {TOPIC_TF} messages (input arms) in this MCAP file")
     order = np.argsort(np.array(t_ns), kind="stable")
@@ -271,6 +324,8 @@ def read_mcap_motion(path: str | Path) -> Clip:
         fps = 1.0 / float(np.median(dt)) if len(dt) and np.median(dt) > 0 else 30.0
     extra: dict[str, np.ndarray] = {"t_s": t}
     meta: dict[str, Any] = {"source": f"{path.name} (MCAP recording)", "units": {"t_s": "s", "robot_*": "rad"}}
+    if cut is not None:
+        meta["truncated"] = f"the file ends in a damaged record after {len(t_ns)} poses ({cut}); read up to it"
     by_time = {tn: i for i, tn in enumerate(np.array(t_ns)[order])}
     for hand, rows in robot.items():
         q = np.full((len(t), len(names[hand])), np.nan)
@@ -287,3 +342,4 @@ def read_mcap_motion(path: str | Path) -> Clip:
         meta=meta,
         extra=extra,
     )
+

@@ -45,6 +45,13 @@ def _flatten(d: dict[str, Any], prefix: str = "") -> list[dict[str, str]]:
     return out
 
 
+#: Messages are written in zstd-compressed chunks of this many bytes (uncompressed): what a crash (the node killed,
+#: the power cut) can lose is the chunk not yet written, about 0.2 s of a 60 Hz recording with two robot hands;
+#: the chunks before it stay readable (``formats.ros2_bag.read_mcap_motion`` reads up to the cut).  The writer's
+#: default, 1 MiB, would put seconds at risk.
+CHUNK_BYTES = 64 * 1024
+
+
 class McapRecordSink(Sink):
     def __init__(self, path: str | Path, *, hands: tuple[str, ...] = (), fps: float = 60.0) -> None:
         self.path = Path(path)
@@ -81,7 +88,7 @@ class McapRecordSink(Sink):
             raise ImportError(f"record:{self.path}: MCAP recordings need the mcap libraries: {bag.EXTRA_HINT}") from e
         check_output_path(self.path, self.name)
         self._file = self.path.open("wb")
-        self._writer = Writer(self._file)
+        self._writer = Writer(self._file, chunk_size=CHUNK_BYTES)
         for dt in (bag.TF_MESSAGE, bag.JOINT_STATE, bag.DIAGNOSTIC_ARRAY):
             self._schemas[dt] = self._writer.register_msgdef(dt, bag.msgdef(dt))
         self._writer.add_metadata(bag.METADATA_NAME, {"fps": f"{self.fps:g}", "writer": "b2h-robot record sink"})
