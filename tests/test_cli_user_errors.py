@@ -99,3 +99,57 @@ def test_bad_files_and_values_are_one_line_and_exit_2(tmp_path, capsys, monkeypa
     monkeypatch.setenv(TRACEBACK_ENV, "1")  # for a bug report: the traceback back
     with pytest.raises(Exception, match="INVALID_PROTOBUF"):
         main(["info", "--model", str(garbage)])
+
+
+def test_clip_values_must_be_numbers_that_stay_finite_in_float32(tmp_path, capsys):
+    from b2h_robot.formats.clip import ClipFormatError, load_clip
+
+    big = np.zeros((10, 6, 3))
+    big[3, 2, 1] = 1e200  # finite in float64, inf once stored as float32
+    np.savez(tmp_path / "big.npz", fps=30.0, arms=big)
+    with pytest.raises(ClipFormatError, match=r"big.npz: key 'arms' holds non-finite values .*float32"):
+        load_clip(tmp_path / "big.npz")
+    np.savez(tmp_path / "text.npz", fps=30.0, arms=np.full((10, 6, 3), "x"))
+    with pytest.raises(ClipFormatError, match=r"key 'arms' must hold numbers, got dtype <U1"):
+        load_clip(tmp_path / "text.npz")
+    np.savez(tmp_path / "objects.npz", fps=30.0, arms=np.array([{"a": 1}], dtype=object))
+    with pytest.raises(ClipFormatError, match="holds Python objects, which are not loaded") as e:
+        load_clip(tmp_path / "objects.npz")
+    assert "unsafely" not in str(e.value)  # numpy's advice to load it anyway is not passed on
+    # convert goes on with the other files and names the bad ones (the input, not the output)
+    good = save_clip(Clip(fps=30.0, arms=np.zeros((10, 6, 3))), tmp_path / "good.npz")
+    np.savez(tmp_path / "empty.npz", fps=30.0, arms=np.zeros((0, 6, 3)))
+    out = tmp_path / "out"
+    assert main(["convert", str(tmp_path / "text.npz"), str(tmp_path / "empty.npz"), str(good), "--out", str(out),
+                 "--quiet"]) == 1  # fmt: skip
+    err = capsys.readouterr().err
+    assert "text.npz: key 'arms' must hold numbers" in err and "empty.npz: no frames" in err
+    assert (out / "good.npz").is_file() and not (out / "text.npz").exists()
+    assert main(["convert", str(good), "--out", str(tmp_path / "x.npz"), "--fps", "-5"]) == 2
+    assert "--fps must be a positive rate" in capsys.readouterr().err
+
+
+def test_run_refuses_an_empty_clip_and_the_same_sink_twice(tmp_path, capsys):
+    np.savez(tmp_path / "empty.npz", fps=30.0, arms=np.zeros((0, 6, 3)))
+    assert main(["run", "--source", f"replay:{tmp_path / 'empty.npz'}", "--sink", f"record:{tmp_path / 'o.npz'}",
+                 "--log-level", "error"]) == 2  # fmt: skip
+    assert "the clip has no frames" in capsys.readouterr().err
+    rec = f"record:{tmp_path / 'o.npz'}"
+    assert _run(tmp_path, "--sink", rec, "--sink", rec) == 2
+    assert "drives what" in capsys.readouterr().err and not (tmp_path / "o.npz").exists()
+
+
+def test_servo_settings_that_are_not_rates_are_refused():
+    from b2h_robot.bus.hand_bus import BusOptions, HandBus
+    from b2h_robot.common.uri import UriError
+    from b2h_robot.profiles import load_hand_profile
+    from b2h_robot.sinks.registry import make_sink
+
+    with pytest.raises(UriError, match="'baud' must be a positive rate"):
+        make_sink("dynamixel:/dev/ttyNOPE?hand=leap_right&baud=0")
+    for bad in ("latency_ms=-1", "reconnect_s=-1"):  # (nan is not a float to the URI parser already)
+        with pytest.raises(UriError, match="must be a number >= 0"):
+            make_sink(f"dynamixel:/dev/ttyNOPE?hand=leap_right&{bad}")
+    with pytest.raises(ValueError, match="baud: must be a positive rate"):
+        HandBus(load_hand_profile("leap_right"), "/dev/ttyNOPE", baud=0)
+    assert BusOptions(latency_ms=0.0).latency_ms == 0.0  # 0 is a real setting (a latency timer of 0-1 ms)

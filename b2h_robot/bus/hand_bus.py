@@ -115,6 +115,10 @@ class BusOptions:
             v = getattr(self, name)
             if not (v > 0 and np.isfinite(v)):
                 raise ValueError(f"{name}: must be a positive number, got {v!r}")
+        for name in ("latency_ms", "reconnect_interval_s", "reprobe_interval_s", "rest_duration_s"):
+            v = getattr(self, name)
+            if not (v >= 0 and np.isfinite(v)):  # a negative latency made every reply time out at once
+                raise ValueError(f"{name}: must be a number >= 0, got {v!r}")
         if self.read_every < 1:
             raise ValueError(f"read_every: must be >= 1, got {self.read_every}")
         for name in ("retries", "retries_per_tick", "max_reboots", "silent_after"):
@@ -185,6 +189,8 @@ class HandBus(BringUp):
         self.path = port or profile.bus.port
         if not self.path:
             raise ValueError(f"{profile.name}: no serial port given and the profile has no bus.port")
+        if baud is not None and baud <= 0:  # 0 would have fallen back to the profile's rate without a word
+            raise ValueError(f"baud: must be a positive rate in bit/s, got {baud}")
         self.baud = int(baud or profile.bus.baud)
         self.models: list[ServoModel] = []
         for a in profile.actuators:

@@ -69,6 +69,9 @@ def run(args: argparse.Namespace) -> int:
     from b2h_robot.formats.reader import read_motion
     from b2h_robot.progress import progress
 
+    if args.fps is not None and not (args.fps > 0 and args.fps < 1e4):  # NaN fails both
+        print(f"error: --fps must be a positive rate in Hz, got {args.fps}", file=sys.stderr)
+        return 2
     jm = None
     if args.joint_map:
         try:
@@ -86,6 +89,9 @@ def run(args: argparse.Namespace) -> int:
             return 2
         if ds is not None:
             return _convert_dataset(ds, args)
+    if args.fps is not None:
+        print("error: --fps resamples the takes of a dataset root; a file keeps its own rate", file=sys.stderr)
+        return 2
     files = _expand(args.inputs)
     if not files:
         print("error: no input files", file=sys.stderr)
@@ -104,6 +110,8 @@ def run(args: argparse.Namespace) -> int:
     for f in it:
         try:
             clip = read_motion(f, jm)
+            if clip.n_frames == 0:
+                raise ClipFormatError(f"{f}: no frames")
             if single:
                 target = out
             else:
@@ -125,6 +133,8 @@ def run(args: argparse.Namespace) -> int:
             failures.append((f, str(e)))
         except OSError as e:
             failures.append((f, f"{f}: {e}"))
+        except (ValueError, TypeError, IndexError, KeyError) as e:  # a reader refusing a layout it did not expect
+            failures.append((f, f"{f}: {type(e).__name__}: {e}"))
     for _f, msg in failures:
         print(f"error: {msg}", file=sys.stderr)
     if len(files) > 1 and not args.quiet:

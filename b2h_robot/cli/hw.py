@@ -178,6 +178,9 @@ def _ping(args) -> int:
     ids = args.ids or sorted(expected)
     if not ids:
         raise SystemExit("error: give --id N [N ...] or --hand PROFILE")
+    bad = [i for i in ids if not 0 <= i <= 252]
+    if bad:  # 253-255 are the protocols' reserved and broadcast IDs
+        raise SystemExit(f"error: --id must be a servo ID in 0..252, got {bad}")
     port = _port(args, protocol, baud)
     rows, ok = [], True
     try:
@@ -406,6 +409,9 @@ def _set_baud(args) -> int:
 def _emulate(args) -> int:
     from b2h_robot.testing import EmulatedServo, Faults, VirtualBus, emulator_for_profile, make_emulator
 
+    if args.seconds is not None and not args.seconds > 0:  # NaN fails too
+        print(f"error: --seconds must be > 0, got {args.seconds}", file=sys.stderr)
+        return 2
     profile = _profile(args)
     faults = Faults(corrupt_prob=args.corrupt, drop_prob=args.drop, latency_s=args.latency_extra_ms / 1000.0)
     if profile is not None:

@@ -3,9 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
+from pathlib import Path
 
 NAME = "show"
+#: the most panels one picture holds (each is 192 px wide at the default dpi)
+MAX_FRAMES = 24
+
 HELP = "draw a few frames of a clip or motion file (arms and both hands, canonical FK) to a PNG"
 DESCRIPTION = """\
 Read CLIP (a clip .npz, or anything `b2h-robot convert` reads: .bvh, SMPL-X .npz, Body2Hands
@@ -32,8 +37,18 @@ def run(args: argparse.Namespace) -> int:
     from b2h_robot.formats.clip import ClipFormatError
     from b2h_robot.formats.reader import read_motion
 
-    if args.frames < 1:
-        print(f"error: --frames must be >= 1, got {args.frames}", file=sys.stderr)
+    if not 1 <= args.frames <= MAX_FRAMES:
+        print(f"error: --frames must be 1 to {MAX_FRAMES} (one panel each), got {args.frames}", file=sys.stderr)
+        return 2
+    if not 10 <= args.dpi <= 600:
+        print(f"error: --dpi must be 10 to 600, got {args.dpi}", file=sys.stderr)
+        return 2
+    for flag, v in (("--start-s", args.start_s), ("--end-s", args.end_s)):
+        if v is not None and not math.isfinite(v):
+            print(f"error: {flag} must be a number of seconds, got {v}", file=sys.stderr)
+            return 2
+    if Path(args.out).suffix.lower() not in (".png", ".jpg", ".jpeg", ".svg", ".pdf"):
+        print(f"error: --out {args.out}: expected a picture file (.png, .jpg, .svg, .pdf)", file=sys.stderr)
         return 2
     try:
         clip = read_motion(args.clip, args.joint_map)

@@ -55,9 +55,7 @@ class Clip:
         arms = np.asarray(self.arms)
         if arms.ndim != 3 or arms.shape[1:] != (N_ARM, 3):
             raise ClipFormatError(f"{where}: key 'arms' must have shape (T, {N_ARM}, 3), got {arms.shape}")
-        if not np.all(np.isfinite(arms)):
-            raise ClipFormatError(f"{where}: key 'arms' holds non-finite values (NaN or inf)")
-        self.arms = arms.astype(np.float32, copy=False)
+        self.arms = _finite_float32(arms, "arms", where)
         if self.hands is not None:
             hands = np.asarray(self.hands)
             if hands.ndim != 4 or hands.shape[1:] != (2, N_HAND, 3):
@@ -68,9 +66,7 @@ class Clip:
                 raise ClipFormatError(
                     f"{where}: key 'hands' has {hands.shape[0]} frames but 'arms' has {arms.shape[0]}"
                 )
-            if not np.all(np.isfinite(hands)):
-                raise ClipFormatError(f"{where}: key 'hands' holds non-finite values (NaN or inf)")
-            self.hands = hands.astype(np.float32, copy=False)
+            self.hands = _finite_float32(hands, "hands", where)
         if not isinstance(self.meta, dict):
             raise ClipFormatError(f"{where}: key 'meta' must be a JSON object, got {type(self.meta).__name__}")
 
@@ -117,6 +113,18 @@ def save_clip(clip: Clip, path: str | Path) -> Path:
     return path
 
 
+def _finite_float32(a: np.ndarray, key: str, where: str) -> np.ndarray:
+    """``a`` as float32, refused unless it holds real numbers that stay finite in float32 (a float64 1e200 would
+    become inf in the cast, after a check of the float64 values)."""
+    if a.dtype == bool or not (np.issubdtype(a.dtype, np.integer) or np.issubdtype(a.dtype, np.floating)):
+        raise ClipFormatError(f"{where}: key '{key}' must hold numbers, got dtype {a.dtype}")
+    with np.errstate(over="ignore", invalid="ignore"):
+        f = a.astype(np.float32, copy=False)
+    if not np.all(np.isfinite(f)):
+        raise ClipFormatError(f"{where}: key '{key}' holds non-finite values (NaN, inf, or beyond float32's range)")
+    return f
+
+
 def read_npz(path: Path, what: str = ".npz") -> dict[str, np.ndarray]:
     """All arrays of an ``.npz`` (no pickles); ClipFormatError naming the file if it is missing or not
     a readable ``what``."""
@@ -126,6 +134,9 @@ def read_npz(path: Path, what: str = ".npz") -> dict[str, np.ndarray]:
     except FileNotFoundError:
         raise ClipFormatError(f"{path}: file not found") from None
     except (zipfile.BadZipFile, OSError, ValueError, EOFError) as e:
+        if "pickle" in str(e):  # numpy's words suggest loading it unsafely; a clip never holds Python objects
+            msg = f"{path}: not a readable {what} (it holds Python objects, which are not loaded)"
+            raise ClipFormatError(msg) from None
         raise ClipFormatError(f"{path}: not a readable {what} ({e})") from None
 
 

@@ -34,6 +34,16 @@ def build_node(cfg: NodeConfig, *, generator=None) -> Node:
     sinks = []
     for uri in cfg.sinks:
         sink = make_sink(uri)
+        twin = next((s for s in sinks if s.name == sink.name or _same_target(s, sink)), None)
+        if twin is not None:  # two writers to one bus or one file: the servos get two command streams
+            raise ValueError(f"sinks: {uri!r} drives what {twin.name!r} already does (the same bus port, hand "
+                             "or file); give each sink once")  # fmt: skip
         sink.set_rate(cfg.loop.rate_hz)
         sinks.append(sink)
     return Node(driver, sinks, cfg.loop, metrics=metrics)
+
+
+def _same_target(a: object, b: object) -> bool:
+    """Whether two sinks write to the same serial port (two buses on one port would interleave their packets)."""
+    pa, pb = getattr(getattr(a, "bus", None), "path", None), getattr(getattr(b, "bus", None), "path", None)
+    return pa is not None and pa == pb

@@ -106,6 +106,8 @@ def sink_from_uri(uri: str, scheme: str, protocols: tuple[str, ...]) -> ServoBus
         raise UriError(f"{uri}: no serial port; expected {scheme}:PORT?hand=PROFILE")
     if not p["hand"]:
         raise UriError(f"{uri}: parameter 'hand' is required (a hand profile name such as leap_right)")
+    if p["baud"] is not None and p["baud"] <= 0:  # 0 is a hang-up on a real tty, not a rate
+        raise UriError(f"{uri}: parameter 'baud' must be a positive rate in bit/s, got {p['baud']}")
     profile = load_hand_profile(p["hand"])
     if profile.bus.protocol not in protocols:
         raise UriError(f"{uri}: hand {profile.name!r} uses bus protocol {profile.bus.protocol!r}; "

@@ -38,6 +38,8 @@ class ReplaySource(Source):
         super().__init__()
         if not np.isfinite(speed) or speed < 0:
             raise ValueError(f"speed must be >= 0 (0 = unpaced), got {speed}")
+        if clip.n_frames == 0:
+            raise ValueError(f"{name}: the clip has no frames")
         self.clip = clip
         self.speed = float(speed)
         self.loop = bool(loop)

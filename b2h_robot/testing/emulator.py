@@ -40,6 +40,12 @@ class Faults:
     seed: int = 0
 
     def __post_init__(self) -> None:
+        for name in ("corrupt_prob", "drop_prob"):
+            v = getattr(self, name)
+            if not 0.0 <= v <= 1.0:  # NaN fails too
+                raise ValueError(f"{name}: must be a probability in [0, 1], got {v}")
+        if not self.latency_s >= 0.0:
+            raise ValueError(f"latency_s: must be >= 0, got {self.latency_s}")
         self.rng = random.Random(self.seed)
 
 
