@@ -153,3 +153,16 @@ def test_servo_settings_that_are_not_rates_are_refused():
     with pytest.raises(ValueError, match="baud: must be a positive rate"):
         HandBus(load_hand_profile("leap_right"), "/dev/ttyNOPE", baud=0)
     assert BusOptions(latency_ms=0.0).latency_ms == 0.0  # 0 is a real setting (a latency timer of 0-1 ms)
+
+
+def test_eval_and_the_mujoco_video_check_their_output_before_the_work(tmp_path, capsys):
+    pytest.importorskip("mujoco")
+    clip = _clip(tmp_path)
+    (tmp_path / "folder.png").mkdir()
+    assert main(["eval", "--data", str(clip), "--lookahead", "off", "--plot", str(tmp_path / "folder.png")]) == 2
+    assert "--plot: " in capsys.readouterr().err
+    assert main(["eval", "--data", str(clip), "--lookahead", "off", "--threads", "0"]) == 2
+    assert "--threads must be >= 1" in capsys.readouterr().err
+    (tmp_path / "v.mp4").mkdir()
+    assert _run(tmp_path, "--sink", f"mujoco:leap_right?render={tmp_path / 'v.mp4'}") == 2
+    assert "option render: " in capsys.readouterr().err

@@ -62,6 +62,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from b2h_robot.common.paths import check_output_path
     from b2h_robot.evaluate.baselines import MedianHandPose, NearestNeighbourSegments, StillHand
     from b2h_robot.evaluate.dataset import collect_clips, resample_clip
     from b2h_robot.evaluate.report import PlannedPredictor, evaluate, format_table, plot_errors
@@ -72,6 +73,10 @@ def run(args: argparse.Namespace) -> int:
     from b2h_robot.node.stream import StreamConfig
 
     try:
+        if args.threads < 1:
+            raise ValueError(f"--threads must be >= 1, got {args.threads}")
+        if args.plot is not None:  # refused before the evaluation, not after it
+            check_output_path(args.plot, "--plot")
         gen = HandGenerator(args.model, intra_op_threads=args.threads)
     except (FileNotFoundError, ValueError) as e:
         print(f"b2h-robot eval: {e}", file=sys.stderr)

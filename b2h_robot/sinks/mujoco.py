@@ -50,6 +50,7 @@ from typing import Any
 
 import numpy as np
 
+from b2h_robot.common.paths import check_output_path
 from b2h_robot.common.uri import UriError, parse_uri
 from b2h_robot.sinks.base import NodeFrame, Sink
 
@@ -171,6 +172,8 @@ class MujocoSink(Sink):
     def open(self) -> None:
         if self.scene is not None:
             return
+        if self.render_path is not None:  # refused before the scene and the renderer are built, not at the end
+            check_output_path(self.render_path, f"{self.name}: option render")
         from b2h_robot.sim.scene import TWO_HANDS, UPPER_BODY, MujocoScene
 
         dt = 1.0 / self.rate_hz
