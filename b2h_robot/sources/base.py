@@ -7,6 +7,7 @@ and rejected (by reason), so a bad sender is visible in the node's metrics inste
 
 from __future__ import annotations
 
+import math
 import time
 from abc import ABC, abstractmethod
 from collections import Counter
@@ -27,7 +28,7 @@ def angle_reject_reason(x: object) -> str | None:
         f = float(x)  # type: ignore[arg-type]
     except OverflowError:
         return "non_finite"
-    if f != f or f in (float("inf"), float("-inf")):
+    if not math.isfinite(f):
         return "non_finite"
     return "out_of_range" if abs(f) > MAX_ABS_ANGLE_RAD else None
 

@@ -261,8 +261,6 @@ class VmcSource(UdpSource):
         self._plain_arrival: float | None = None  # arrival of the last plain (unbundled) bone message
         self._calib_requested = False
         self.calibration: VmcCalibration | None = None
-        #: why the last captured calibration could not be written to ``calibration_out`` (None: saved or not asked)
-        self.calibration_save_error: str | None = None
         self._P = np.tile(_IDENTITY_Q, (6, 1))
         self._P_inv = self._P.copy()
         self._R_inv = self._P.copy()
@@ -306,8 +304,8 @@ class VmcSource(UdpSource):
             try:
                 calib.save(self.calibration_out)
             except OSError as e:  # the calibration is in use all the same; only the file is missing
-                self.calibration_save_error = f"calibration_out={self.calibration_out}: {e}"
-                logging.getLogger(__name__).error("vmc: calibration captured but not saved: %s", e)
+                logging.getLogger(__name__).error("vmc: calibration captured but not saved to %s: %s",
+                                                  self.calibration_out, e)
         return calib
 
     # -- decoding ----------------------------------------------------------------------------------
