@@ -365,3 +365,62 @@ def test_l2_reconstruction_term(tmp_path):
     assert TrainConfig.from_dict({k: v for k, v in tr.cfg.to_dict().items() if k != "recon_loss"}).recon_loss == "l1"
     with pytest.raises(ValueError, match="recon_loss"):
         tiny_cfg(recon_loss="huber")
+
+
+def test_ema_averages_the_weights_and_is_what_validation_and_export_use(tmp_path):
+    from b2h_robot.train.trainer import load_checkpoint, model_from_checkpoint
+
+    split = tiny_split()
+    d = 0.9
+    tr = Trainer(tiny_cfg(epochs=2, ema_decay=d), split, tmp_path / "e")
+    before = {k: v.clone() for k, v in tr.gen.state_dict().items()}
+    x = torch.from_numpy(tr.train_x[:16])
+    y = torch.from_numpy(tr.train_y[:16])
+    tr.generator_step(x, y, adversarial=False)
+    after = tr.gen.state_dict()
+    ema = tr.ema.state_dict()
+    name = next(k for k, _ in tr.gen.named_parameters())
+    assert not torch.equal(before[name], after[name])  # the step moved the weights
+    torch.testing.assert_close(ema[name], d * before[name] + (1 - d) * after[name], rtol=0, atol=1e-7)
+    bn = next(k for k in after if k.endswith("running_mean"))
+    torch.testing.assert_close(ema[bn], after[bn], rtol=0, atol=0)  # BatchNorm statistics are copied
+    assert all(not p.requires_grad for p in tr.ema.parameters())
+
+    tr.fit()
+    ck = load_checkpoint(tmp_path / "e" / "best.pt")
+    assert "generator_ema" in ck and "generator" in ck
+    model, _ = model_from_checkpoint(ck)  # what export and a teacher run use: the average
+    for k, v in model.generator.state_dict().items():
+        torch.testing.assert_close(v, ck["generator_ema"][k], rtol=0, atol=0, msg=k)
+    averaged = tr.validate()
+    tr.ema, kept = None, tr.ema
+    raw = tr.validate()  # the same trainer read through its raw weights
+    tr.ema = kept
+    assert averaged != pytest.approx(raw, abs=1e-9)
+    assert tr.history[-1]["val_l1"] == pytest.approx(averaged, abs=1e-7)
+
+    # resume restores both the weights and their average exactly
+    full = Trainer(tiny_cfg(epochs=2, ema_decay=d), split, tmp_path / "f")
+    full.fit()
+    Trainer(tiny_cfg(epochs=1, ema_decay=d), split, tmp_path / "h").fit()
+    cont = Trainer(tiny_cfg(epochs=2, ema_decay=d), split, tmp_path / "h")
+    cont.resume(tmp_path / "h" / "last.pt")
+    cont.fit()
+    for k, v in full.ema.state_dict().items():
+        torch.testing.assert_close(v, cont.ema.state_dict()[k], rtol=0, atol=1e-6, msg=k)
+    Trainer(tiny_cfg(epochs=1), split, tmp_path / "p").fit()
+    with pytest.raises(ValueError, match="trained without"):
+        Trainer(tiny_cfg(epochs=2, ema_decay=d), split, tmp_path / "q").resume(tmp_path / "p" / "last.pt")
+    assert TrainConfig.from_dict({k: v for k, v in tr.cfg.to_dict().items() if k != "ema_decay"}).ema_decay == 0.0
+    for bad in (1.0, -0.1, float("nan")):
+        with pytest.raises(ValueError, match="ema_decay"):
+            tiny_cfg(ema_decay=bad)
+
+
+def test_cli_train_ema_decay_is_checked(tmp_path, capsys):
+    clips = tmp_path / "clips"
+    clips.mkdir()
+    save_clip(learnable_clip(0), clips / "a.npz")
+    rc = main(["train", "--data", str(clips), "--out", str(tmp_path / "r"), "--ema-decay", "0.999", "--distributed"])
+    assert rc == 2
+    assert "--ema-decay is only supported by the single-process trainer" in capsys.readouterr().err

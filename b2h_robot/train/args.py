@@ -53,6 +53,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--recon-loss", choices=("l1", "l2"), default="l1",
                    help="reconstruction term on the hands: l1 (default, the paper's) or l2 (mean squared error: the "
                         "conditional mean); validation stays L1")
+    p.add_argument("--ema-decay", type=float, default=0.0, metavar="D",
+                   help="validate, select and export an exponential moving average of the generator's weights "
+                        "(average = D x average + (1 - D) x weights after each update, e.g. 0.997; default 0 = off)")
     p.add_argument("--teacher", type=Path, default=None, metavar="CKPT",
                    help="knowledge distillation: a training checkpoint whose outputs on the training windows "
                         "replace the ground truth as the training target (validation stays on the ground truth)")
@@ -113,6 +116,8 @@ def argument_conflict(args: argparse.Namespace) -> str | None:
         return "--mirror and --tempo need the in-memory loader: --mmap reads the cached windows as they are"
     if args.init is not None and (args.distributed or args.mmap):
         return "--init is only supported by the single-process trainer (not --distributed/--mmap)"
+    if getattr(args, "ema_decay", 0.0) and (args.distributed or args.mmap):
+        return "--ema-decay is only supported by the single-process trainer (not --distributed/--mmap)"
     if getattr(args, "teacher", None) is not None and (args.distributed or args.mmap):
         return "--teacher is only supported by the single-process trainer (not --distributed/--mmap)"
     if getattr(args, "teacher_window", 0) and getattr(args, "teacher", None) is None:
@@ -156,6 +161,7 @@ def config_from_args(args: argparse.Namespace):
         tempo=tuple(getattr(args, "tempo", ()) or ()),
         input_offset_std=float(getattr(args, "input_offset_std", 0.0)),
         recon_loss=str(getattr(args, "recon_loss", "l1")),
+        ema_decay=float(getattr(args, "ema_decay", 0.0)),
         teacher=None if getattr(args, "teacher", None) is None else str(args.teacher),
         teacher_window=int(getattr(args, "teacher_window", 0) or 0),
         teacher_tail=int(getattr(args, "teacher_tail", 0) or 0),

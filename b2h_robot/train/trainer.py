@@ -19,6 +19,7 @@ the export writes into the model file (``b2h.ood``).
 
 from __future__ import annotations
 
+import copy
 import json
 import sys
 import time
@@ -96,6 +97,10 @@ class TrainConfig:
     teacher_stream: int = 0
     stream_lookahead: int = 4  # the node's default lookahead (frames)
     stream_delta_weight: float = 5.0
+    # an exponential moving average of the generator's weights over its updates (0 = off): after each update
+    # average = ema_decay * average + (1 - ema_decay) * weights (BatchNorm statistics copied); validation, best.pt's
+    # selection, the teacher's outputs and the export then use the average (``generator_ema`` in the checkpoints)
+    ema_decay: float = 0.0
     # generator.in_dim is derived: it is set to the channel count of arm_input
     generator: GeneratorConfig = field(default_factory=GeneratorConfig)
 
@@ -111,6 +116,8 @@ class TrainConfig:
             w = getattr(self, name)
             if not (isinstance(w, int | float) and np.isfinite(w) and w >= 0):
                 raise ValueError(f"{name}={w!r}: expected a finite number >= 0 (0 = off)")
+        if not (isinstance(self.ema_decay, int | float) and 0.0 <= self.ema_decay < 1.0):
+            raise ValueError(f"ema_decay={self.ema_decay!r}: expected a number from 0 (off) to below 1, e.g. 0.997")
         if self.teacher_window:
             if self.teacher is None:
                 raise ValueError(f"teacher_window={self.teacher_window}: short-window distillation needs a teacher")
@@ -158,6 +165,7 @@ class TrainConfig:
         d.setdefault("stream_delta_weight", 5.0)
         d.setdefault("input_offset_std", 0.0)
         d.setdefault("recon_loss", "l1")
+        d.setdefault("ema_decay", 0.0)
         d["tempo"] = tuple(d.get("tempo", ()))
         d["generator"] = GeneratorConfig.from_dict(d["generator"])
         return cls(**d)
@@ -190,6 +198,7 @@ class Trainer:
             raise ValueError(f"data dims {dims} != model dims {g.in_dim}->{g.out_dim}")
         self.gen = Generator(g)
         self.disc = Discriminator(g.out_dim, dropout=g.dropout)
+        self.ema: Generator | None = self._ema_copy() if cfg.ema_decay > 0 else None
         self.g_opt = torch.optim.Adam(self.gen.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
         self.d_opt = torch.optim.Adam(self.disc.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
         self.epoch = 0  # epochs completed
@@ -338,7 +347,29 @@ class Trainer:
         self.g_opt.zero_grad(set_to_none=True)
         loss.backward()
         self.g_opt.step()
+        if self.ema is not None:
+            self._update_ema()
         return logs
+
+    def _ema_copy(self) -> Generator:
+        """A frozen copy of the generator's current weights, the start of the average (``ema_decay``)."""
+        ema = copy.deepcopy(self.gen)
+        for p in ema.parameters():
+            p.requires_grad_(False)
+        return ema.eval()
+
+    def _update_ema(self) -> None:
+        d = self.cfg.ema_decay
+        with torch.no_grad():
+            for pa, p in zip(self.ema.parameters(), self.gen.parameters(), strict=True):
+                pa.mul_(d).add_(p.detach(), alpha=1.0 - d)
+            for ba, b in zip(self.ema.buffers(), self.gen.buffers(), strict=True):
+                ba.copy_(b)
+
+    @property
+    def exported_generator(self) -> Generator:
+        """The weights validation, best.pt's selection and the export use: the average with ``ema_decay``."""
+        return self.gen if self.ema is None else self.ema
 
     def streamed(self, seg: torch.Tensor) -> torch.Tensor:
         """The frames the streaming node would emit from this network for standardised input segments ``seg``
@@ -375,13 +406,14 @@ class Trainer:
     def validate(self) -> float | None:
         if self.val_x is None or len(self.val_x) == 0:
             return None
-        self.gen.eval()
+        net = self.exported_generator
+        net.eval()
         total, n = 0.0, 0
         with torch.no_grad():
             for i in range(0, len(self.val_x), 256):
                 x = torch.from_numpy(self.val_x[i : i + 256]).to(self.device)
                 y = torch.from_numpy(self.val_y[i : i + 256]).to(self.device)
-                total += float(nn.functional.l1_loss(self.gen(x), y, reduction="sum"))
+                total += float(nn.functional.l1_loss(net(x), y, reduction="sum"))
                 n += y.numel()
         return total / n
 
@@ -461,10 +493,11 @@ class Trainer:
 
     def standardised_model(self) -> StandardisedGenerator:
         s = {k: torch.from_numpy(v) for k, v in self.stats.items()}
-        return StandardisedGenerator(self.gen, s["mean_x"], s["std_x"], s["mean_y"], s["std_y"]).eval()
+        net = self.exported_generator
+        return StandardisedGenerator(net, s["mean_x"], s["std_x"], s["mean_y"], s["std_y"]).eval()
 
     def state(self) -> dict[str, Any]:
-        return {
+        st = {
             "format": CHECKPOINT_FORMAT,
             "epoch": self.epoch,
             "config": self.cfg.to_dict(),
@@ -480,6 +513,9 @@ class Trainer:
             "data": self.data_description,
             "ood": self.ood.to_dict(),
         }
+        if self.ema is not None:
+            st["generator_ema"] = self.ema.state_dict()
+        return st
 
     def save(self, path: Path) -> None:
         tmp = path.with_name(path.name + ".tmp")
@@ -492,6 +528,11 @@ class Trainer:
             raise ValueError(f"{path}: generator config {ck['config']['generator']} != {self.cfg.generator.to_dict()}")
         self.gen.load_state_dict(ck["generator"])
         self.disc.load_state_dict(ck["discriminator"])
+        if self.ema is not None:
+            if "generator_ema" not in ck:
+                raise ValueError(f"{path}: no weight average (generator_ema) to resume; it was trained without "
+                                 "--ema-decay, so resume it without it")
+            self.ema.load_state_dict(ck["generator_ema"])
         self.g_opt.load_state_dict(ck["g_optimizer"])
         self.d_opt.load_state_dict(ck["d_optimizer"])
         saved = {k: v.numpy() for k, v in ck["stats"].items()}
@@ -525,8 +566,10 @@ class Trainer:
                 f"--init {path}: generator config {ck['config']['generator']} != this run's "
                 f"{self.cfg.generator.to_dict()} (pass the same --size/--upsample; only --dropout may differ)"
             )
-        self.gen.load_state_dict(ck["generator"])
+        self.gen.load_state_dict(ck.get("generator_ema", ck["generator"]))
         self.disc.load_state_dict(ck["discriminator"])
+        if self.ema is not None:
+            self.ema = self._ema_copy()  # the average starts at the initial weights
         old = {k: v.numpy() for k, v in ck["stats"].items()}
         shift = {k: float(np.max(np.abs(old[k] - self.stats[k]))) for k in old}
         val0 = self.validate()
@@ -630,6 +673,6 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
 def model_from_checkpoint(ck: dict[str, Any]) -> tuple[StandardisedGenerator, TrainConfig]:
     cfg = TrainConfig.from_dict(ck["config"])
     gen = Generator(cfg.generator)
-    gen.load_state_dict(ck["generator"])
+    gen.load_state_dict(ck.get("generator_ema", ck["generator"]))  # the weight average when trained with one
     s = ck["stats"]
     return StandardisedGenerator(gen, s["mean_x"], s["std_x"], s["mean_y"], s["std_y"]).eval(), cfg
