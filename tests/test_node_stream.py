@@ -220,10 +220,10 @@ def test_planned_mode_plays_full_context_hands_in_sync(gen):
 
 
 def test_auto_inference_cadence_is_one_window_per_model_frame(gen):
-    # speculate "auto": on for a generator that runs a batch of windows, and then a fade 1.05 times as long
+    # speculate "auto": on for a generator that runs a batch of windows, and then a fade 1.1 times as long
     for rate, k in ((30.0, 1), (60.0, 2), (90.0, 3), (120.0, 4)):
         s = StreamingInference(gen, StreamConfig(), rate_hz=rate)
-        assert (s.cfg.infer_every_ticks, s.cfg.blend_ticks, s.cfg.speculate) == (k, 1.05 * max(2, k), True)
+        assert (s.cfg.infer_every_ticks, s.cfg.blend_ticks, s.cfg.speculate) == (k, 1.1 * max(2, k), True)
         s = StreamingInference(gen, StreamConfig(speculate=False), rate_hz=rate)
         assert (s.cfg.infer_every_ticks, s.cfg.blend_ticks, s.cfg.speculate) == (k, max(2, k), False)
     s = StreamingInference(gen, StreamConfig(infer_every_ticks=3, blend_ticks=1), rate_hz=60.0)

@@ -89,10 +89,10 @@ class Generator(Protocol):  # what the stream needs of b2h_robot.model.HandGener
 MODEL_WINDOW_FRAMES = 64
 
 #: the automatic fade-in with speculative windows, in units of the plain one (max(2, k) ticks): each window's
-#: extrapolated newest arm frame makes its jump a little larger, and a fade over 2.1 ticks instead of 2 at 60 Hz
-#: (weights 0.48, 0.95, 1 instead of 0.5, 1) brings the streamed jerk back to the plain windows' for the shipped
-#: model (docs/node.md, "Speculative windows"; 1.025 for the previous default, 2026-12-17 to 12-24)
-SPECULATIVE_BLEND = 1.05
+#: extrapolated newest arm frame makes its jump a little larger, and a fade over 2.2 ticks instead of 2 at 60 Hz
+#: (weights 0.45, 0.91, 1 instead of 0.5, 1) brings the streamed jerk back to the plain windows' for the shipped
+#: model (docs/node.md, "Speculative windows"; 1.025 for the default of 2026-12-17, 1.05 for that of 2026-12-24)
+SPECULATIVE_BLEND = 1.1
 
 
 @dataclass
