@@ -342,4 +342,3 @@ def _motion_clip(path: Path, messages: Any, fps: float | None, found: dict[str, 
         meta=meta,
         extra=extra,
     )
-

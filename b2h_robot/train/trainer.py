@@ -566,7 +566,7 @@ class Trainer:
                 f"--init {path}: generator config {ck['config']['generator']} != this run's "
                 f"{self.cfg.generator.to_dict()} (pass the same --size/--upsample; only --dropout may differ)"
             )
-        self.gen.load_state_dict(ck.get("generator_ema", ck["generator"]))
+        self.gen.load_state_dict(exported_weights(ck))
         self.disc.load_state_dict(ck["discriminator"])
         if self.ema is not None:
             self.ema = self._ema_copy()  # the average starts at the initial weights
@@ -670,9 +670,15 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     return ck
 
 
+def exported_weights(ck: dict[str, Any]) -> dict[str, Any]:
+    """The generator weights a checkpoint stands for (export, teacher, ``--init``): the weight average when it was
+    trained with ``--ema-decay``, else the weights the optimiser moved."""
+    return ck["generator_ema"] if "generator_ema" in ck else ck["generator"]
+
+
 def model_from_checkpoint(ck: dict[str, Any]) -> tuple[StandardisedGenerator, TrainConfig]:
     cfg = TrainConfig.from_dict(ck["config"])
     gen = Generator(cfg.generator)
-    gen.load_state_dict(ck.get("generator_ema", ck["generator"]))  # the weight average when trained with one
+    gen.load_state_dict(exported_weights(ck))
     s = ck["stats"]
     return StandardisedGenerator(gen, s["mean_x"], s["std_x"], s["mean_y"], s["std_y"]).eval(), cfg
