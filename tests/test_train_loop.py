@@ -116,7 +116,7 @@ def test_teacher_outputs_replace_the_training_targets_and_validation_stays_on_gr
     teacher = Trainer(tiny_cfg(epochs=1), tiny_split(), tmp_path / "t")
     teacher.fit()
     ck = tmp_path / "t" / "best.pt"
-    student = Trainer(tiny_cfg(epochs=1, teacher=str(ck), generator=GeneratorConfig(size=8, dropout=0.0)),
+    student = Trainer(tiny_cfg(epochs=1, teacher=(str(ck),), generator=GeneratorConfig(size=8, dropout=0.0)),
                       tiny_split(), tmp_path / "s")  # fmt: skip
     plain = Trainer(tiny_cfg(epochs=1, generator=GeneratorConfig(size=8, dropout=0.0)), tiny_split(), tmp_path / "p")
     # the same windows and statistics (from the ground truth), other training targets: the teacher's outputs
@@ -129,15 +129,38 @@ def test_teacher_outputs_replace_the_training_targets_and_validation_stays_on_gr
     np.testing.assert_allclose(student.train_y[:4], teacher_targets(teacher, student, student.train_x[:4]),
                                rtol=0, atol=2e-4)  # fmt: skip
     student.fit()
-    assert torch.load(tmp_path / "s" / "best.pt", weights_only=True)["config"]["teacher"] == str(ck)
+    saved = torch.load(tmp_path / "s" / "best.pt", weights_only=True)["config"]
+    assert tuple(saved["teacher"]) == (str(ck),)
+    # a checkpoint written when the field was one path (or None) reads as a tuple of teachers
+    assert TrainConfig.from_dict({**saved, "teacher": str(ck)}).teacher == (str(ck),)
+    assert TrainConfig.from_dict({**saved, "teacher": None}).teacher == ()
     with pytest.raises(ValueError, match="--teacher.*arm input"):
-        Trainer(tiny_cfg(teacher=str(ck), arm_input="local6d-v1"), tiny_split(), tmp_path / "w")
+        Trainer(tiny_cfg(teacher=(str(ck),), arm_input="local6d-v1"), tiny_split(), tmp_path / "w")
+
+
+def test_an_ensemble_of_teachers_gives_the_mean_of_their_outputs_as_the_targets(tmp_path):
+    teachers = []
+    for seed in (0, 1):
+        t = Trainer(tiny_cfg(epochs=1, seed=seed), tiny_split(), tmp_path / f"t{seed}")
+        t.fit()
+        teachers.append(t)
+    cks = tuple(str(tmp_path / f"t{seed}" / "best.pt") for seed in (0, 1))
+    small = GeneratorConfig(size=8, dropout=0.0)
+    both = Trainer(tiny_cfg(epochs=1, teacher=cks, generator=small), tiny_split(), tmp_path / "s")
+    one = [Trainer(tiny_cfg(epochs=1, teacher=(ck,), generator=small), tiny_split(), tmp_path / f"s{i}")
+           for i, ck in enumerate(cks)]  # fmt: skip
+    # two different teachers (else the test proves nothing), and the ensemble's targets are their mean
+    assert np.abs(one[0].train_y - one[1].train_y).mean() > 0.01
+    np.testing.assert_allclose(both.train_y, (one[0].train_y + one[1].train_y) / 2, rtol=0, atol=2e-4)
+    np.testing.assert_allclose(both.train_y[:4], (teacher_targets(teachers[0], both, both.train_x[:4])
+                                                  + teacher_targets(teachers[1], both, both.train_x[:4])) / 2,
+                               rtol=0, atol=2e-4)  # fmt: skip
 
 
 def test_teacher_window_distils_the_teacher_on_short_windows_as_well(tmp_path):
     teacher = Trainer(tiny_cfg(epochs=1), tiny_split(), tmp_path / "t")
     teacher.fit()
-    ck = str(tmp_path / "t" / "best.pt")
+    ck = (str(tmp_path / "t" / "best.pt"),)
     small = GeneratorConfig(size=8, dropout=0.0)
     student = Trainer(tiny_cfg(epochs=1, teacher=ck, teacher_window=32, generator=small), tiny_split(), tmp_path / "s")
     full = Trainer(tiny_cfg(epochs=1, teacher=ck, generator=small), tiny_split(), tmp_path / "f")
@@ -179,7 +202,7 @@ def test_teacher_window_distils_the_teacher_on_short_windows_as_well(tmp_path):
 def test_teacher_stream_distils_the_frames_the_node_emits(tmp_path):
     teacher = Trainer(tiny_cfg(epochs=1), tiny_split(), tmp_path / "t")
     teacher.fit()
-    ck = str(tmp_path / "t" / "best.pt")
+    ck = (str(tmp_path / "t" / "best.pt"),)
     small = GeneratorConfig(size=8, dropout=0.0)
     cfg = tiny_cfg(epochs=1, teacher=ck, teacher_window=16, teacher_stream=5, stream_lookahead=3, generator=small)
     st = Trainer(cfg, tiny_split(), tmp_path / "s")

@@ -41,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
     if conflict:
         print(conflict, file=sys.stderr)
         return 2
-    for flag, paths in (("--data", args.data), ("--teacher", [args.teacher]), ("--init", [args.init])):
+    for flag, paths in (("--data", args.data), ("--teacher", args.teacher or []), ("--init", [args.init])):
         missing = [str(p) for p in paths if p is not None and not Path(p).exists()]
         if missing:
             print(f"b2h-robot train: {flag}: no such file or folder: {', '.join(missing)}", file=sys.stderr)

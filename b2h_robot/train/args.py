@@ -56,9 +56,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ema-decay", type=float, default=0.0, metavar="D",
                    help="validate, select and export an exponential moving average of the generator's weights "
                         "(average = D x average + (1 - D) x weights after each update, e.g. 0.997; default 0 = off)")
-    p.add_argument("--teacher", type=Path, default=None, metavar="CKPT",
-                   help="knowledge distillation: a training checkpoint whose outputs on the training windows "
-                        "replace the ground truth as the training target (validation stays on the ground truth)")
+    p.add_argument("--teacher", type=Path, nargs="+", default=None, metavar="CKPT",
+                   help="knowledge distillation: training checkpoints whose outputs on the training windows (their "
+                        "mean, when several: an ensemble) replace the ground truth as the training target "
+                        "(validation stays on the ground truth)")
     p.add_argument("--teacher-window", type=int, default=0, metavar="FRAMES",
                    help="with --teacher: also distil on windows of FRAMES frames (the teacher's outputs on them), so "
                         "the student copies the teacher as the streaming node runs it (e.g. 32; default 0 = off)")
@@ -162,7 +163,7 @@ def config_from_args(args: argparse.Namespace):
         input_offset_std=float(getattr(args, "input_offset_std", 0.0)),
         recon_loss=str(getattr(args, "recon_loss", "l1")),
         ema_decay=float(getattr(args, "ema_decay", 0.0)),
-        teacher=None if getattr(args, "teacher", None) is None else str(args.teacher),
+        teacher=tuple(str(t) for t in getattr(args, "teacher", None) or ()),
         teacher_window=int(getattr(args, "teacher_window", 0) or 0),
         teacher_tail=int(getattr(args, "teacher_tail", 0) or 0),
         teacher_stream=int(getattr(args, "teacher_stream", 0) or 0),

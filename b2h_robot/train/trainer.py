@@ -80,10 +80,11 @@ class TrainConfig:
     # "l2" (mean squared error: the conditional mean, which hedges between the shapes an arm motion may come with);
     # validation and the logged "l1" stay L1 either way
     recon_loss: str = "l1"
-    # knowledge distillation: a checkpoint (.pt) whose outputs on the training windows are the training
-    # targets instead of the ground truth (a smaller student learns the teacher's function); validation and
-    # checkpoint selection stay on the ground truth of the validation split
-    teacher: str | None = None
+    # knowledge distillation: checkpoints (.pt) whose outputs on the training windows (their mean raw 6D, when
+    # more than one: an ensemble of teachers) are the training targets instead of the ground truth (a student
+    # learns the teachers' function); empty = off; validation and checkpoint selection stay on the ground truth
+    # of the validation split
+    teacher: tuple[str, ...] = ()
     # with a teacher: also distil on windows of this many frames (0 = off), the teacher's own outputs on those
     # short windows as the targets, so that the student copies the teacher in the regime the streaming node runs
     # it (32-frame windows, the last frames read); every step then adds an L1 term on a batch of short windows
@@ -119,7 +120,7 @@ class TrainConfig:
         if not (isinstance(self.ema_decay, int | float) and 0.0 <= self.ema_decay < 1.0):
             raise ValueError(f"ema_decay={self.ema_decay!r}: expected a number from 0 (off) to below 1, e.g. 0.997")
         if self.teacher_window:
-            if self.teacher is None:
+            if not self.teacher:
                 raise ValueError(f"teacher_window={self.teacher_window}: short-window distillation needs a teacher")
             if not (8 <= self.teacher_window < self.window and self.teacher_window % 4 == 0):
                 raise ValueError(
@@ -167,6 +168,8 @@ class TrainConfig:
         d.setdefault("recon_loss", "l1")
         d.setdefault("ema_decay", 0.0)
         d["tempo"] = tuple(d.get("tempo", ()))
+        teacher = d.get("teacher")  # one path or None before ensembles of teachers existed
+        d["teacher"] = () if teacher is None else (teacher,) if isinstance(teacher, str) else tuple(teacher)
         d["generator"] = GeneratorConfig.from_dict(d["generator"])
         return cls(**d)
 
@@ -227,7 +230,7 @@ class Trainer:
         train += [played_at(c, f, cfg.fps) for f in cfg.tempo for c in train]
         x, y, _ = make_windows(train, cfg.window, cfg.hop, cfg.arm_input)
         self.stats = standardisation(x, y)
-        teacher = None if cfg.teacher is None else load_teacher(cfg.teacher, cfg.arm_input, x.shape[-1])
+        teacher = load_teachers(cfg.teacher, cfg.arm_input, x.shape[-1]) if cfg.teacher else None
         if teacher is not None:
             y = teacher_outputs(teacher, x)
         self.train_x, self.train_y = self._standardise(x, y)
@@ -615,25 +618,49 @@ def motion_gap(out: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return nn.functional.l1_loss(moved(out), moved(target))
 
 
-def load_teacher(path: str | Path, arm_input: str, in_dim: int) -> StandardisedGenerator:
-    """A teacher checkpoint's network (eval mode: no dropout, BatchNorm with its running statistics), checked
-    to read the same arm input representation (``arm_input``) and ``in_dim`` input channels as this run."""
-    teacher, tcfg = model_from_checkpoint(load_checkpoint(path))
-    if tcfg.arm_input != arm_input:
-        raise ValueError(f"--teacher {path}: it reads arm input {tcfg.arm_input!r}, this run {arm_input!r}")
-    if in_dim != tcfg.generator.in_dim:
-        n_in = tcfg.generator.in_dim
-        raise ValueError(f"--teacher {path}: it takes {n_in} input channels, the data has {in_dim}")
-    return teacher
+class TeacherEnsemble(torch.nn.Module):
+    """One or more teacher networks as one: raw network input ``(N, T, in_dim)`` in, the members' mean raw 6D
+    hands ``(N, T, out_dim)`` out (one member: its own output, unchanged)."""
+
+    def __init__(self, members: list[StandardisedGenerator]) -> None:
+        super().__init__()
+        if not members:
+            raise ValueError("a teacher ensemble needs at least one teacher")
+        dims = {m.generator.config.out_dim for m in members}
+        if len(dims) != 1:
+            raise ValueError(f"--teacher: the teachers output different numbers of channels ({sorted(dims)})")
+        self.members = torch.nn.ModuleList(members)
+        self.out_dim = dims.pop()
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if len(self.members) == 1:
+            return self.members[0](x)
+        return torch.stack([m(x) for m in self.members]).mean(dim=0)
 
 
-def teacher_stream_outputs(teacher: StandardisedGenerator, seg: np.ndarray, window: int, read: int,
+def load_teachers(paths: tuple[str, ...] | list[str], arm_input: str, in_dim: int) -> TeacherEnsemble:
+    """The teacher checkpoints' networks (eval mode: no dropout, BatchNorm with its running statistics) as one
+    ensemble, each checked to read the same arm input representation (``arm_input``) and ``in_dim`` input
+    channels as this run."""
+    members = []
+    for path in paths:
+        teacher, tcfg = model_from_checkpoint(load_checkpoint(path))
+        if tcfg.arm_input != arm_input:
+            raise ValueError(f"--teacher {path}: it reads arm input {tcfg.arm_input!r}, this run {arm_input!r}")
+        if in_dim != tcfg.generator.in_dim:
+            n_in = tcfg.generator.in_dim
+            raise ValueError(f"--teacher {path}: it takes {n_in} input channels, the data has {in_dim}")
+        members.append(teacher)
+    return TeacherEnsemble(members).eval()
+
+
+def teacher_stream_outputs(teacher: TeacherEnsemble, seg: np.ndarray, window: int, read: int,
                            chunk: int = 512) -> np.ndarray:  # fmt: skip
     """What the teacher's stream shows on raw input segments ``seg (N, W + K - 1, C)``: for each of the K windows
     of ``window`` frames one frame apart, its output frame ``read``; ``(N, K, out_dim)`` raw 6D."""
     n, length, c = seg.shape
     k = length - window + 1
-    out = np.empty((n, k, teacher.generator.config.out_dim), dtype=np.float32)
+    out = np.empty((n, k, teacher.out_dim), dtype=np.float32)
     for i in progress(range(0, n, chunk), desc="teacher stream"):
         part = seg[i : i + chunk]
         wins = np.lib.stride_tricks.sliding_window_view(part, window, axis=1)  # (m, K, C, W)
@@ -644,11 +671,10 @@ def teacher_stream_outputs(teacher: StandardisedGenerator, seg: np.ndarray, wind
     return out
 
 
-def teacher_outputs(teacher: StandardisedGenerator, x: np.ndarray, batch: int = 256) -> np.ndarray:
+def teacher_outputs(teacher: TeacherEnsemble, x: np.ndarray, batch: int = 256) -> np.ndarray:
     """The teacher's raw 6D hands ``(N, T, out_dim)`` on raw network inputs ``x (N, T, in_dim)``, ``batch``
     windows at a time."""
-    out_dim = teacher.generator.config.out_dim
-    out = np.empty(x.shape[:2] + (out_dim,), dtype=np.float32)
+    out = np.empty(x.shape[:2] + (teacher.out_dim,), dtype=np.float32)
     with torch.inference_mode():
         for i in progress(range(0, len(x), batch), desc="teacher targets"):
             out[i : i + batch] = teacher(torch.from_numpy(np.ascontiguousarray(x[i : i + batch], dtype=np.float32)))
