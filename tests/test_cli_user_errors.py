@@ -166,3 +166,16 @@ def test_eval_and_the_mujoco_video_check_their_output_before_the_work(tmp_path, 
     (tmp_path / "v.mp4").mkdir()
     assert _run(tmp_path, "--sink", f"mujoco:leap_right?render={tmp_path / 'v.mp4'}") == 2
     assert "option render: " in capsys.readouterr().err
+
+
+def test_an_abbreviated_option_is_refused_not_guessed(capsys):
+    # argparse's default would take --time-budget as --time-budget-min (5 minutes, not 5 seconds) and --new as
+    # --new-baud on the command that writes a servo's EEPROM; here both are errors that name what was typed
+    for argv, typed in ((["train", "--data", "C", "--out", "R", "--time-budget", "5"], "--time-budget"),
+                        (["hw", "set-baud", "--port", "/dev/null", "--id", "1", "--new-baud", "57600", "--ye"], "--ye"),
+                        (["run", "--dur", "1"], "--dur")):  # fmt: skip
+        with pytest.raises(SystemExit) as exc:
+            main(argv)
+        assert exc.value.code == 2
+        err = capsys.readouterr().err
+        assert f"unrecognized arguments: {typed}" in err and "Traceback" not in err, (argv, err)

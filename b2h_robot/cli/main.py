@@ -16,6 +16,7 @@ import pkgutil
 import sys
 import zipfile
 from types import ModuleType
+from typing import Any
 
 import b2h_robot
 import b2h_robot.cli as _cli_pkg
@@ -48,8 +49,19 @@ def _command_modules() -> list[ModuleType]:
     return sorted(mods, key=lambda m: m.NAME)
 
 
+class ExactArgumentParser(argparse.ArgumentParser):
+    """An argument parser that takes options only as spelled in full: an abbreviation (``--time-budget`` for
+    ``--time-budget-min``, ``--new`` for ``--new-baud``) is an error that names it, not a silent guess at which
+    option was meant. Subcommands' parsers (and theirs, ``hw``'s actions) are of this class too: argparse makes
+    a subparser of the class of the parser that holds it."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = ExactArgumentParser(
         prog="b2h-robot",
         description="Expressive robot hands from arm motion: Body2Hands finger prediction, "
         "retargeting to robot hands, servo buses and MuJoCo.",
