@@ -40,9 +40,12 @@ def documented_options(text: str) -> list[tuple[int, str, str]]:
     return found
 
 
+COMMANDS = _subparsers(build_parser())  # built once: every subcommand module is imported to build it
+
+
 def _parser_for(command: str) -> argparse.ArgumentParser | None:
     name, _, action = command.partition(" ")
-    sp = _subparsers(build_parser()).get(name)
+    sp = COMMANDS.get(name)
     if sp is None:
         return None
     nested = _subparsers(sp)

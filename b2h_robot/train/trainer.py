@@ -620,7 +620,7 @@ def motion_gap(out: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
 
 class TeacherEnsemble(torch.nn.Module):
     """One or more teacher networks as one: raw network input ``(N, T, in_dim)`` in, the members' mean raw 6D
-    hands ``(N, T, out_dim)`` out (one member: its own output, unchanged)."""
+    hands ``(N, T, out_dim)`` out."""
 
     def __init__(self, members: list[StandardisedGenerator]) -> None:
         super().__init__()
@@ -633,9 +633,7 @@ class TeacherEnsemble(torch.nn.Module):
         self.out_dim = dims.pop()
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if len(self.members) == 1:
-            return self.members[0](x)
-        return torch.stack([m(x) for m in self.members]).mean(dim=0)
+        return torch.stack([m(x) for m in self.members]).mean(dim=0)  # one member: its output (a mean of one)
 
 
 def load_teachers(paths: tuple[str, ...] | list[str], arm_input: str, in_dim: int) -> TeacherEnsemble:
