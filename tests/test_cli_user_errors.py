@@ -89,6 +89,13 @@ def test_bad_files_and_values_are_one_line_and_exit_2(tmp_path, capsys, monkeypa
         (["eval", "--data", str(tmp_path / "nope.npz"), "--lookahead", "off"], "no such file or folder"),
         (["export", str(tmp_path / "nope.pt"), "--out", str(tmp_path / "x.onnx")], "not found"),
         (["hw", "ping", "--port", "/dev/ttyNOPE", "--hand", "no_such_hand"], "unknown hand profile 'no_such_hand'"),
+        (["hw", "ping", "--port", "/dev/ttyNOPE"], "give --protocol"),
+        (["hw", "ping", "--port", "/dev/ttyNOPE", "--protocol", "dynamixel", "--id", "300"], "0..252, got [300]"),
+        (["hw", "set-id", "--port", "/dev/ttyNOPE", "--protocol", "feetech-sts", "--id", "1", "--new-id", "254"],
+         "--new-id must be in 0..252"),
+        (["hw", "ping", "--port", "/dev/ttyNOPE", "--protocol", "feetech-sts", "--hand", "leap_right"],
+         "does not match"),
+        (["hw", "emulate", "--protocol", "dynamixel", "--seconds", "0"], "--seconds must be > 0"),
         (["demo", "--no-sim", "--out", str(tmp_path / "d"), "--rate", "0"], "--rate must be a number of Hz"),
     ]
     for argv, words in calls:

@@ -23,8 +23,15 @@ def test_stream_speculate_from_toml():
     assert cfg.stream.blend_ticks == 2.25
 
 
-def test_by_name():
+def test_by_name(tmp_path, monkeypatch):
     assert load_config("default").path.name == "default.toml"
+    monkeypatch.chdir(tmp_path)  # the docs' "configs/vmc_sim.toml" away from the checkout: the shipped one
+    assert load_config("configs/vmc_sim.toml").path == resource_dir("configs") / "vmc_sim.toml"
+    (tmp_path / "configs").mkdir()  # a user's own configs/ folder comes first
+    (tmp_path / "configs" / "vmc_sim.toml").write_text('[source]\nuri = "vmc://127.0.0.1:40000"\n')
+    assert load_config("configs/vmc_sim.toml").source == "vmc://127.0.0.1:40000"
+    with pytest.raises(ConfigError, match="nope.toml"):
+        load_config("configs/nope.toml")
 
 
 @pytest.mark.parametrize(

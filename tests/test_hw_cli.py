@@ -61,6 +61,20 @@ def test_status_table(capsys):
     assert "+0.000" in rows["1"]  # at rest (2048 ticks = straight finger)
 
 
+@pytest.mark.parametrize("protocol,model", [("dynamixel", "XC330-M288-T"), ("feetech-scs", "SCS0009")])
+def test_without_baud_or_profile_the_factory_baud_is_used(protocol, model, capsys):
+    """A new servo straight from the box answers bring-up commands given only --protocol (Dynamixel X: 57 600
+    baud; Feetech: 1 Mbaud), as docs/bringup.md shows them."""
+    emu = DynamixelEmulator([EmulatedServo(1, model)]) if protocol == "dynamixel" else \
+        FeetechEmulator([EmulatedServo(1, model)])  # fmt: skip
+    with VirtualBus(emu) as vb:
+        assert main(["hw", "set-id", "--port", vb.path, "--protocol", protocol, "--id", "1", "--new-id", "4",
+                     "--yes"]) == 0  # fmt: skip
+        assert emu.servos[0].id == 4
+        assert main(["hw", "ping", "--port", vb.path, "--protocol", protocol, "--id", "9"]) == 1  # nobody at 9
+    assert "NO REPLY" in capsys.readouterr().out
+
+
 def test_calibrate_writes_a_file_beside_the_profile_not_eeprom(tmp_path):
     src = load_hand_profile("gripper_sts3215").source_path
     prof = tmp_path / "gripper_sts3215.toml"

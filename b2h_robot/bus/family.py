@@ -69,7 +69,8 @@ class ServoFamily:
     goal_current_register: str | None  # where a profile's current_limit_ma goes (Dynamixel), else None
     lock_register: str | None  # EEPROM lock (Feetech): 0 opens, 1 closes; None = no lock
     baud_codes: Mapping[int, int]  # baud rate register value -> baud
-    scan_bauds: tuple[int, ...]  # the bauds ``b2h-robot hw scan`` tries, most likely last
+    scan_bauds: tuple[int, ...]  # the bauds ``b2h-robot hw scan`` tries, in this order
+    factory_baud: int  # the baud a new servo of this family answers at (the ``hw`` default without a profile)
     has_broadcast_ping: bool
     has_sync_read: bool  # Sync Read instruction (else one Read per servo)
     fast_sync_read_min_firmware: int | None  # first firmware with Fast Sync Read, None = never
@@ -173,6 +174,7 @@ FAMILIES: dict[str, ServoFamily] = {
             current_register="present_current", current_ma_per_unit=1.0,  # X series (XC330): 1 mA per unit
             load_register=None, goal_current_register="goal_current", lock_register=None,
             baud_codes=DXL_BAUD_TABLE, scan_bauds=(57600, 1_000_000, 2_000_000, 3_000_000, 4_000_000),
+            factory_baud=57600,  # X series e-Manual, "Baud Rate (8)": default 1 = 57 600
             has_broadcast_ping=True, has_sync_read=True, fast_sync_read_min_firmware=DXL_FAST_SYNC_READ_MIN_FIRMWARE,
             example_model="XC330-M288-T",
         ),
@@ -185,7 +187,8 @@ FAMILIES: dict[str, ServoFamily] = {
             voltage_register="present_voltage", voltage_units_per_v=10.0,
             current_register="present_current", current_ma_per_unit=6.5,  # STS: 6.5 mA per unit
             load_register="present_load", goal_current_register=None, lock_register="lock",
-            baud_codes=FEE_BAUD_TABLE, scan_bauds=_FEETECH_BAUDS, has_broadcast_ping=False, has_sync_read=True,
+            baud_codes=FEE_BAUD_TABLE, scan_bauds=_FEETECH_BAUDS, factory_baud=1_000_000, has_broadcast_ping=False,
+            has_sync_read=True,
             fast_sync_read_min_firmware=None, example_model="STS3215",
         ),
         ServoFamily(
@@ -197,7 +200,8 @@ FAMILIES: dict[str, ServoFamily] = {
             voltage_register="present_voltage", voltage_units_per_v=10.0,
             current_register=None, current_ma_per_unit=None,
             load_register="present_load", goal_current_register=None, lock_register="lock",
-            baud_codes=FEE_BAUD_TABLE, scan_bauds=_FEETECH_BAUDS, has_broadcast_ping=False, has_sync_read=False,
+            baud_codes=FEE_BAUD_TABLE, scan_bauds=_FEETECH_BAUDS, factory_baud=1_000_000, has_broadcast_ping=False,
+            has_sync_read=False,
             fast_sync_read_min_firmware=None, example_model="SCS0009",
         ),
     )

@@ -31,7 +31,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
             p.add_argument("--port", required=True, help="serial port (or a virtual bus path from 'hw emulate')")
         p.add_argument("--hand", required=hand_required, help="hand profile name or path (gives protocol, baud, IDs)")
         p.add_argument("--protocol", choices=SERVO_PROTOCOLS, help="bus protocol (default: the hand profile's)")
-        p.add_argument("--baud", type=int, help="baud rate (default: the hand profile's)")
+        p.add_argument("--baud", type=int,
+                       help="baud rate (default: the hand profile's, else the protocol's factory baud)")
         p.add_argument("--latency-ms", type=float, default=16.0, help="USB adapter latency for timeouts (ms)")
 
     p = sub.add_parser("scan", help="find servos and their models across baud rates")
@@ -84,10 +85,10 @@ def _profile(args):
 def _protocol_baud(args, profile) -> tuple[str, int]:
     protocol = args.protocol or (profile.bus.protocol if profile else None)
     if protocol not in FAMILIES:
-        raise SystemExit(f"error: give --protocol ({', '.join(SERVO_PROTOCOLS)}) or --hand PROFILE")
+        raise ValueError(f"give --protocol ({', '.join(SERVO_PROTOCOLS)}) or --hand PROFILE")
     if profile is not None and profile.bus.protocol != protocol:
-        raise SystemExit(f"error: --protocol {protocol} does not match {profile.name}'s {profile.bus.protocol}")
-    baud = args.baud or (profile.bus.baud if profile else None) or FAMILIES[protocol].scan_bauds[-1]
+        raise ValueError(f"--protocol {protocol} does not match {profile.name}'s {profile.bus.protocol}")
+    baud = args.baud or (profile.bus.baud if profile else None) or FAMILIES[protocol].factory_baud
     return protocol, int(baud)
 
 
@@ -126,7 +127,7 @@ def _parse_ids(spec: str) -> list[int]:
             out.append(int(part))
     bad = [i for i in out if not 0 <= i <= 252]
     if bad:
-        raise SystemExit(f"error: --ids: servo IDs must be in 0..252, got {bad}")
+        raise ValueError(f"--ids: servo IDs must be in 0..252, got {bad}")
     return out
 
 
@@ -137,7 +138,7 @@ def _scan(args) -> int:
     profile = _profile(args)
     protocol = args.protocol or (profile.bus.protocol if profile else None)
     if protocol not in FAMILIES:
-        raise SystemExit("error: give --protocol or --hand")
+        raise ValueError("give --protocol or --hand")
     bauds = [int(b) for b in args.bauds.split(",")] if args.bauds else list(FAMILIES[protocol].scan_bauds)
     if args.baud:
         bauds = [args.baud]
@@ -146,7 +147,7 @@ def _scan(args) -> int:
         try:
             port = _port(args, protocol, baud)
         except PortLost as e:
-            print(f"error: {e}", file=sys.stderr)
+            print(f"b2h-robot hw: {e}", file=sys.stderr)
             return 1
         try:
             if FAMILIES[protocol].has_broadcast_ping:
@@ -177,10 +178,10 @@ def _ping(args) -> int:
     expected = {a.id: a.model.upper() for a in profile.actuators} if profile else {}
     ids = args.ids or sorted(expected)
     if not ids:
-        raise SystemExit("error: give --id N [N ...] or --hand PROFILE")
+        raise ValueError("give --id N [N ...] or --hand PROFILE")
     bad = [i for i in ids if not 0 <= i <= 252]
     if bad:  # 253-255 are the protocols' reserved and broadcast IDs
-        raise SystemExit(f"error: --id must be a servo ID in 0..252, got {bad}")
+        raise ValueError(f"--id must be a servo ID in 0..252, got {bad}")
     port = _port(args, protocol, baud)
     rows, ok = [], True
     try:
@@ -282,7 +283,7 @@ def _calibrate(args) -> int:
     try:
         for sid, m in zip(ids, models, strict=True):
             if port.ping(sid) is None:
-                print(f"error: servo {sid} does not answer", file=sys.stderr)
+                print(f"b2h-robot hw: servo {sid} does not answer", file=sys.stderr)
                 return 1
             port.write(sid, m, "torque_enable", 0)
         print(f"Torque is off on {profile.name}. Put the hand in its zero pose (fingers straight, "
@@ -339,19 +340,19 @@ def _set_id(args) -> int:
     profile = _profile(args)
     protocol, baud = _protocol_baud(args, profile)
     if not 0 <= args.new_id <= 252:
-        raise SystemExit(f"error: --new-id must be in 0..252, got {args.new_id}")
+        raise ValueError(f"--new-id must be in 0..252, got {args.new_id}")
     port = _port(args, protocol, baud)
     try:
         number = port.ping(args.old_id)
         if number is None:
-            print(f"error: no servo answers at ID {args.old_id} ({baud} baud)", file=sys.stderr)
+            print(f"b2h-robot hw: no servo answers at ID {args.old_id} ({baud} baud)", file=sys.stderr)
             return 1
         if port.ping(args.new_id) is not None:
-            print(f"error: ID {args.new_id} is already taken on this bus", file=sys.stderr)
+            print(f"b2h-robot hw: ID {args.new_id} is already taken on this bus", file=sys.stderr)
             return 1
         model = model_by_number(number, protocol)
         if model is None:
-            print(f"error: unknown model number {number}", file=sys.stderr)
+            print(f"b2h-robot hw: unknown model number {number}", file=sys.stderr)
             return 1
         if not _confirmed(args, f"Change {model.name} ID {args.old_id} -> {args.new_id} on {args.port}?"):
             return 1
@@ -361,7 +362,7 @@ def _set_id(args) -> int:
         port.write(args.old_id, model, "id", args.new_id)
         fam.lock_eeprom(port, args.new_id, model)  # the servo answers at its new ID from now on
         if port.ping(args.new_id) != number:
-            print(f"error: the servo does not answer at ID {args.new_id} after the change", file=sys.stderr)
+            print(f"b2h-robot hw: the servo does not answer at ID {args.new_id} after the change", file=sys.stderr)
             return 1
     finally:
         port.close()
@@ -377,14 +378,14 @@ def _set_baud(args) -> int:
     fam = FAMILIES[protocol]
     codes = {b: c for c, b in fam.baud_codes.items()}
     if args.new_baud not in codes:
-        raise SystemExit(f"error: --new-baud {args.new_baud} is not supported by {protocol}; "
+        raise ValueError(f"--new-baud {args.new_baud} is not supported by {protocol}; "
                          f"choose from {sorted(codes)}")
     port = _port(args, protocol, baud)
     try:
         number = port.ping(args.sid)
         model = None if number is None else model_by_number(number, protocol)
         if model is None:
-            print(f"error: no known servo answers at ID {args.sid} ({baud} baud)", file=sys.stderr)
+            print(f"b2h-robot hw: no known servo answers at ID {args.sid} ({baud} baud)", file=sys.stderr)
             return 1
         if not _confirmed(args, f"Change {model.name} ID {args.sid} from {baud} to {args.new_baud} baud?"):
             return 1
@@ -397,7 +398,7 @@ def _set_baud(args) -> int:
     port = _port(args, protocol, args.new_baud)
     try:
         if port.ping(args.sid) != number:
-            print(f"error: servo {args.sid} does not answer at {args.new_baud} baud", file=sys.stderr)
+            print(f"b2h-robot hw: servo {args.sid} does not answer at {args.new_baud} baud", file=sys.stderr)
             return 1
         fam.lock_eeprom(port, args.sid, model)
     finally:
@@ -410,15 +411,14 @@ def _emulate(args) -> int:
     from b2h_robot.testing import EmulatedServo, Faults, VirtualBus, emulator_for_profile, make_emulator
 
     if args.seconds is not None and not args.seconds > 0:  # NaN fails too
-        print(f"error: --seconds must be > 0, got {args.seconds}", file=sys.stderr)
-        return 2
+        raise ValueError(f"--seconds must be > 0, got {args.seconds}")
     profile = _profile(args)
     faults = Faults(corrupt_prob=args.corrupt, drop_prob=args.drop, latency_s=args.latency_extra_ms / 1000.0)
     if profile is not None:
         emu = emulator_for_profile(profile, faults=faults)
     else:
         if args.protocol is None:
-            raise SystemExit("error: give --hand PROFILE or --protocol")
+            raise ValueError("give --hand PROFILE or --protocol")
         model = FAMILIES[args.protocol].example_model
         emu = make_emulator(args.protocol, [EmulatedServo(1, model)], faults)
     with VirtualBus(emu) as vb:
@@ -445,5 +445,5 @@ def run(args) -> int:
     try:
         return actions[args.hw_command](args)
     except BusError as e:
-        print(f"error: {e}", file=sys.stderr)
+        print(f"b2h-robot hw: {e}", file=sys.stderr)
         return 1

@@ -70,7 +70,8 @@ _SCHEMA: dict[str, dict[str, tuple[tuple[type, ...], str]]] = {
         "threads": ((int,), "an integer >= 1 (onnxruntime intra-op threads)"),
     },
     "stream": {
-        "lookahead_frames": ((int,), f"an integer in [0, {_W - 1}]"),
+        "lookahead_frames": ((int,), f"an integer in [0, {_W - 1}] (below the streaming window, checked "
+                                           "against the model's when the node starts: 31 for the shipped ones)"),
         "infer_every_ticks": ((int,), "an integer >= 1, or 0 = auto"),
         "blend_ticks": (_NUM, "a number of ticks >= 1, or 0 = auto"),
         "speculate": ((bool, str), 'true, false or "auto"'),
@@ -151,15 +152,24 @@ def parse_config(raw: dict[str, Any], where: str = "<config>") -> NodeConfig:
 
 
 def load_config(path: str | Path | None = None) -> NodeConfig:
-    """Load and validate a node config (``None`` = ``configs/default.toml``; a bare name = ``configs/NAME.toml``)."""
+    """Load and validate a node config (``None`` = ``configs/default.toml``; a bare name = ``configs/NAME.toml``).
+
+    A bare name, or ``configs/NAME.toml`` as the docs write it, that is not a file where the command runs is
+    looked up among the shipped configs, so that the documented commands work from any folder and from an
+    installed wheel."""
     if path is None:
         p = default_config_path()
     else:
         p = Path(path)
-        if not p.exists() and p.suffix == "" and "/" not in str(path):
+        shipped = None
+        if p.suffix == "" and "/" not in str(path):
+            shipped = f"{path}.toml"
+        elif not p.is_absolute() and len(p.parts) == 2 and p.parts[0] == "configs":
+            shipped = p.name
+        if shipped is not None and not p.exists():
             from b2h_robot.resources import resource_dir
 
-            p = resource_dir("configs") / f"{path}.toml"
+            p = resource_dir("configs") / shipped
     cfg = parse_config(read_toml(p), str(p))
     cfg.path = p
     return cfg

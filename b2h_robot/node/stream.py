@@ -14,7 +14,7 @@ Pipeline, all on the node clock (monotonic seconds):
 3. **History and resampling.** Accepted frames go into a bounded ring of quaternions.  Each
    inference resamples the newest ``window_frames`` at the model's fps, ending exactly at the
    newest frame, with slerp between neighbouring samples; times before the first sample repeat the
-   first frame (the **warm-up** while fewer than 64 frames' worth of history exist).
+   first frame (the **warm-up** while fewer than ``window_frames`` frames' worth of history exist).
 4. **Inference** every ``infer_every_ticks`` ticks with new input (default: the ticks of one model
    frame, so one window per 1/fps of time: 2 at 60 Hz), *after* the tick's pose has been
    emitted (:meth:`StreamingInference.infer_if_due`), so the model's run time is never between a
