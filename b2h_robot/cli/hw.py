@@ -12,6 +12,8 @@
 from __future__ import annotations
 
 import argparse
+import math
+import re
 import sys
 import time
 from pathlib import Path
@@ -82,14 +84,58 @@ def _profile(args):
     return load_hand_profile(args.hand)
 
 
-def _protocol_baud(args, profile) -> tuple[str, int]:
+def _protocol(args, profile) -> str:
+    """``--protocol``, else the profile's; a ValueError when neither names one or they disagree."""
     protocol = args.protocol or (profile.bus.protocol if profile else None)
     if protocol not in FAMILIES:
         raise ValueError(f"give --protocol ({', '.join(SERVO_PROTOCOLS)}) or --hand PROFILE")
     if profile is not None and profile.bus.protocol != protocol:
         raise ValueError(f"--protocol {protocol} does not match {profile.name}'s {profile.bus.protocol}")
+    return protocol
+
+
+def _protocol_baud(args, profile) -> tuple[str, int]:
+    protocol = _protocol(args, profile)
+    if args.baud is not None:
+        _check_baud(args.baud, "--baud", protocol)
     baud = args.baud or (profile.bus.baud if profile else None) or FAMILIES[protocol].factory_baud
     return protocol, int(baud)
+
+
+def _supported_bauds(protocol: str) -> list[int]:
+    return sorted(FAMILIES[protocol].baud_codes.values())
+
+
+def _check_baud(baud: int, option: str, protocol: str) -> None:
+    """A ValueError naming ``option`` unless ``baud`` is one the protocol's baud rate register can be set to."""
+    if baud not in FAMILIES[protocol].baud_codes.values():
+        raise ValueError(f"{option} {baud} is not supported by {protocol}; choose from {_supported_bauds(protocol)}")
+
+
+def _check_number(value: float, option: str, *, positive: bool = False, probability: bool = False) -> None:
+    """A ValueError naming ``option`` unless ``value`` is finite and >= 0 (> 0 if ``positive``; <= 1 if
+    ``probability``). NaN and infinity fail: they would hang a loop or a timeout, not be an error later."""
+    if probability:
+        if not 0.0 <= value <= 1.0:  # NaN fails too
+            raise ValueError(f"{option} must be a probability in [0, 1], got {value}")
+    elif not math.isfinite(value) or value < 0 or (positive and value == 0):
+        raise ValueError(f"{option} must be a finite number {'> 0' if positive else '>= 0'}, got {value}")
+
+
+def _check_servo_id(sid: int, option: str) -> None:
+    if not 0 <= sid <= 252:  # 253-255 are the protocols' reserved and broadcast IDs
+        raise ValueError(f"{option} must be a servo ID in 0..252, got {sid}")
+
+
+def _ask(prompt: str, yes_does: str = "confirm") -> str | None:
+    """The user's answer to ``prompt``; None, said on stderr, when stdin is closed (EOF: a script, a pipe,
+    ``</dev/null``), which the callers take as "no"."""
+    try:
+        return input(prompt)
+    except EOFError:
+        print(flush=True)  # end the prompt's line
+        print(f"b2h-robot hw: no answer on stdin; pass --yes to {yes_does}", file=sys.stderr)
+        return None
 
 
 def _port(args, protocol: str, baud: int):
@@ -117,17 +163,38 @@ def _table(rows: list[list[str]], header: list[str]) -> str:
     return "\n".join(lines)
 
 
+_ID_RANGE = re.compile(r"\s*(\d+)\s*(?:-\s*(\d+)\s*)?")
+
+
 def _parse_ids(spec: str) -> list[int]:
+    """``--ids``: comma-separated IDs and ascending ranges (``0-20``, ``1,3,7-9``)."""
     out: list[int] = []
     for part in spec.split(","):
-        if "-" in part:
-            a, b = part.split("-", 1)
-            out.extend(range(int(a), int(b) + 1))
-        elif part.strip():
-            out.append(int(part))
+        m = _ID_RANGE.fullmatch(part)
+        if m is None:
+            raise ValueError(f"--ids: {part.strip()!r} is not an ID range like 0-20")
+        a = int(m.group(1))
+        b = a if m.group(2) is None else int(m.group(2))
+        if b < a:
+            raise ValueError(f"--ids: {part.strip()!r} is an empty range; write the lower ID first ({b}-{a})")
+        out.extend(range(a, b + 1))
     bad = [i for i in out if not 0 <= i <= 252]
     if bad:
         raise ValueError(f"--ids: servo IDs must be in 0..252, got {bad}")
+    return out
+
+
+def _parse_bauds(spec: str, protocol: str) -> list[int]:
+    """``--bauds``: comma-separated baud rates, each one the protocol supports."""
+    out: list[int] = []
+    for part in spec.split(","):
+        try:
+            baud = int(part)
+        except ValueError:
+            raise ValueError(f"--bauds: {part.strip()!r} is not a baud rate like 57600") from None
+        _check_baud(baud, "--bauds", protocol)
+        if baud not in out:
+            out.append(baud)
     return out
 
 
@@ -136,12 +203,12 @@ def _scan(args) -> int:
     from b2h_robot.bus.port import PortLost
 
     profile = _profile(args)
-    protocol = args.protocol or (profile.bus.protocol if profile else None)
-    if protocol not in FAMILIES:
-        raise ValueError("give --protocol or --hand")
-    bauds = [int(b) for b in args.bauds.split(",")] if args.bauds else list(FAMILIES[protocol].scan_bauds)
-    if args.baud:
+    protocol = _protocol(args, profile)
+    bauds = _parse_bauds(args.bauds, protocol) if args.bauds is not None else list(FAMILIES[protocol].scan_bauds)
+    if args.baud is not None:
+        _check_baud(args.baud, "--baud", protocol)
         bauds = [args.baud]
+    ids = _parse_ids(args.ids)
     rows = []
     for baud in bauds:
         try:
@@ -154,7 +221,7 @@ def _scan(args) -> int:
                 found = {i: (m, fw) for i, (m, fw) in port.broadcast_ping().items()}
             else:
                 found = {}
-                for sid in _parse_ids(args.ids):
+                for sid in ids:
                     number = port.ping(sid)
                     if number is not None:
                         found[sid] = (number, None)
@@ -271,12 +338,23 @@ def calibration_path(profile) -> Path:
     return Path(profile.source_path).with_name(f"{profile.name}.calibration.toml")
 
 
+def _calibration_out(args, profile) -> Path:
+    """Where the calibration goes, checked now: a path that cannot be written would lose the recorded range."""
+    from b2h_robot.common.paths import check_output_path
+
+    if args.out:
+        return check_output_path(args.out, "--out")
+    return check_output_path(calibration_path(profile), f"the calibration file beside {profile.name}'s profile "
+                                                        "(give --out FILE)")  # fmt: skip
+
+
 def _calibrate(args) -> int:
     from b2h_robot.bus.tables import model_by_name
 
+    _check_number(args.range_seconds, "--range-seconds", positive=True)
     profile = _profile(args)
     protocol, baud = _protocol_baud(args, profile)
-    out = Path(args.out) if args.out else calibration_path(profile)
+    out = _calibration_out(args, profile)
     port = _port(args, protocol, baud)
     models = [model_by_name(a.model) for a in profile.actuators]
     ids = [a.id for a in profile.actuators]
@@ -288,10 +366,10 @@ def _calibrate(args) -> int:
             port.write(sid, m, "torque_enable", 0)
         print(f"Torque is off on {profile.name}. Put the hand in its zero pose (fingers straight, "
               "see docs/bringup.md).", file=sys.stderr)  # fmt: skip
-        if not args.yes:
-            input("Press Enter to record the zero pose... ")
+        if not args.yes and _ask("Press Enter to record the zero pose... ", "record it without waiting") is None:
+            return 1
         zero = [port.read(s, m, "present_position") for s, m in zip(ids, models, strict=True)]
-        print(f"Now move every joint through its full range for {args.range_seconds:.0f} s.", file=sys.stderr)
+        print(f"Now move every joint through its full range for {args.range_seconds:g} s.", file=sys.stderr)
         lo, hi = list(zero), list(zero)
         t_end = time.monotonic() + args.range_seconds
         samples = 0
@@ -319,16 +397,27 @@ def _calibrate(args) -> int:
     ]
     for sid, z, a, b in zip(ids, zero, lo, hi, strict=True):
         lines += ["[[actuators]]", f"id = {sid}", f"zero_ticks = {z}", f"min_ticks = {a}", f"max_ticks = {b}", ""]
-    out.write_text("\n".join(lines), encoding="utf-8")
+    text = "\n".join(lines)
+    try:
+        out.write_text(text, encoding="utf-8")
+    except OSError as e:  # checked before, but a disk can fill or a folder go: keep what was recorded
+        print(text)
+        print(f"b2h-robot hw: cannot write {out} ({e.strerror or e}); the calibration is printed above",
+              file=sys.stderr)  # fmt: skip
+        return 1
     print(f"wrote {out}")
     return 0
 
 
 def _confirmed(args, question: str) -> bool:
-    """``--yes``, or the user answers y/yes to ``question``; otherwise prints "cancelled"."""
+    """``--yes``, or the user answers y/yes to ``question``; otherwise prints "cancelled" (or, at EOF on stdin,
+    that no answer came)."""
     if args.yes:
         return True
-    if input(f"{question} [y/N] ").strip().lower() in ("y", "yes"):
+    answer = _ask(f"{question} [y/N] ")
+    if answer is None:
+        return False
+    if answer.strip().lower() in ("y", "yes"):
         return True
     print("cancelled", file=sys.stderr)
     return False
@@ -337,10 +426,13 @@ def _confirmed(args, question: str) -> bool:
 def _set_id(args) -> int:
     from b2h_robot.bus.tables import model_by_number
 
-    profile = _profile(args)
-    protocol, baud = _protocol_baud(args, profile)
+    _check_servo_id(args.old_id, "--id")
     if not 0 <= args.new_id <= 252:
         raise ValueError(f"--new-id must be in 0..252, got {args.new_id}")
+    if args.new_id == args.old_id:
+        raise ValueError(f"--new-id {args.new_id} is the servo's ID already (--id); nothing to change")
+    profile = _profile(args)
+    protocol, baud = _protocol_baud(args, profile)
     port = _port(args, protocol, baud)
     try:
         number = port.ping(args.old_id)
@@ -373,13 +465,15 @@ def _set_id(args) -> int:
 def _set_baud(args) -> int:
     from b2h_robot.bus.tables import model_by_number
 
+    _check_servo_id(args.sid, "--id")
     profile = _profile(args)
     protocol, baud = _protocol_baud(args, profile)
     fam = FAMILIES[protocol]
     codes = {b: c for c, b in fam.baud_codes.items()}
-    if args.new_baud not in codes:
-        raise ValueError(f"--new-baud {args.new_baud} is not supported by {protocol}; "
-                         f"choose from {sorted(codes)}")
+    _check_baud(args.new_baud, "--new-baud", protocol)
+    if args.new_baud == baud:
+        raise ValueError(f"--new-baud {args.new_baud} is the baud the servo is reached at already (--baud or the "
+                         "profile's); nothing to change")  # fmt: skip
     port = _port(args, protocol, baud)
     try:
         number = port.ping(args.sid)
@@ -412,6 +506,9 @@ def _emulate(args) -> int:
 
     if args.seconds is not None and not args.seconds > 0:  # NaN fails too
         raise ValueError(f"--seconds must be > 0, got {args.seconds}")
+    _check_number(args.corrupt, "--corrupt", probability=True)
+    _check_number(args.drop, "--drop", probability=True)
+    _check_number(args.latency_extra_ms, "--latency-extra-ms")
     profile = _profile(args)
     faults = Faults(corrupt_prob=args.corrupt, drop_prob=args.drop, latency_s=args.latency_extra_ms / 1000.0)
     if profile is not None:
@@ -442,6 +539,7 @@ def run(args) -> int:
 
     actions = {"scan": _scan, "ping": _ping, "status": _status, "calibrate": _calibrate, "set-id": _set_id,
                "set-baud": _set_baud, "emulate": _emulate}  # fmt: skip
+    _check_number(args.latency_ms, "--latency-ms")  # every action has it; checked before any port opens
     try:
         return actions[args.hw_command](args)
     except BusError as e:
