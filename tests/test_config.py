@@ -53,6 +53,8 @@ def test_by_name(tmp_path, monkeypatch):
         ({"model": {"mode": "planned"}}, "source.uri", "vmc://"),
         ({"model": {"mode": "dream"}}, "model.mode", "'dream'"),
         ({"model": {"threads": 0}}, "model.threads", "0"),
+        ({"model": {"threads": 100000}}, "model.threads", "100000"),  # more than the machine's CPUs
+        ({"stream": {"history_samples": 10_000_000_000}}, "history_samples", "10000000000"),
         ({"node": {"log_level": "loud"}}, "node.log_level", "'loud'"),
         ({"extra": {}}, "[extra]", "extra"),
     ],

@@ -49,7 +49,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     p.add_argument("--plot", type=Path, default=None, metavar="PNG", help="write an error-over-time plot")
     p.add_argument("--label", default=None, help="a name for this evaluation (kept in the JSON)")
-    p.add_argument("--threads", type=int, default=1, help="onnxruntime intra-op threads (default 1)")
+    p.add_argument("--threads", type=int, default=1,
+                   help="onnxruntime intra-op threads, at most the CPU count (default 1)")
     p.add_argument("--part", choices=("train", "val", "test"), default=None,
                    help="with a dataset root: the part of its split to score (default test, else val)")
     p.add_argument("--test-speakers", nargs="*", default=[], metavar="SPEAKER",
@@ -69,12 +70,14 @@ def run(args: argparse.Namespace) -> int:
     from b2h_robot.formats.datasets import licence_lines
     from b2h_robot.model import HandGenerator
     from b2h_robot.model import metadata as md
+    from b2h_robot.model.generator import max_threads
     from b2h_robot.model.ood import EASED_THRESHOLD
     from b2h_robot.node.stream import StreamConfig
 
     try:
-        if args.threads < 1:
-            raise ValueError(f"--threads must be >= 1, got {args.threads}")
+        if not 1 <= args.threads <= max_threads():
+            raise ValueError(f"--threads must be >= 1 and at most this machine's CPU count ({max_threads()}), "
+                             f"got {args.threads}")  # fmt: skip
         if args.plot is not None:  # refused before the evaluation, not after it
             check_output_path(args.plot, "--plot")
         gen = HandGenerator(args.model, intra_op_threads=args.threads)

@@ -17,6 +17,7 @@ streaming node each window's unfamiliarity.  Without the statistics the prior is
 from __future__ import annotations
 
 import copy
+import os
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -60,10 +61,16 @@ def model_path(spec: str | Path | None) -> Path:
     return Path(spec)
 
 
-def _finite(x: np.ndarray, name: str) -> None:
+def max_threads() -> int:
+    """The most onnxruntime intra-op threads a generator may run: this machine's CPU count (``os.cpu_count()``).
+    More threads than CPUs only compete for them (and a mistyped 100000 would have onnxruntime create them all)."""
+    return os.cpu_count() or 1
+
+
+def _finite(x: np.ndarray, name: str, what: str = "input") -> None:
     if not np.isfinite(x).all():
         bad = int(np.count_nonzero(~np.isfinite(x)))
-        raise ValueError(f"{name}: {bad} non-finite value(s) (NaN or inf) in input of shape {x.shape}")
+        raise ValueError(f"{name}: {bad} non-finite value(s) (NaN or inf) in {what} of shape {x.shape}")
 
 
 class HandGenerator:
@@ -80,8 +87,11 @@ class HandGenerator:
         if not self.path.is_file():
             names = ", ".join(SHIPPED_MODELS)
             raise FileNotFoundError(f"generator model {self.path} not found (a path, or a shipped model: {names})")
-        if intra_op_threads < 0:
-            raise ValueError(f"intra_op_threads must be >= 0 (0 = onnxruntime default), got {intra_op_threads}")
+        cpus = max_threads()
+        if (isinstance(intra_op_threads, bool) or not isinstance(intra_op_threads, (int, np.integer))
+                or not 0 <= intra_op_threads <= cpus):  # fmt: skip
+            raise ValueError(f"intra_op_threads must be an integer in [0, {cpus}] (0 = onnxruntime default; at most "
+                             f"this machine's CPU count), got {intra_op_threads!r}")  # fmt: skip
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = intra_op_threads
         opts.inter_op_num_threads = 1
@@ -186,14 +196,27 @@ class HandGenerator:
         return self._run(feeds, n)
 
     def _run(self, feeds: dict[str, np.ndarray], n: int) -> np.ndarray:
-        """The session on checked ``feeds``: the last ``n`` output frames ``(B, n, 192)``, 1 <= n <= window."""
+        """The session on checked ``feeds``: the last ``n`` output frames ``(B, n, 192)``, 1 <= n <= window.
+
+        The output is checked: a model that fails to run, or gives another shape or non-finite values, raises
+        ``ValueError`` naming the model file and its output."""
         w = self.window_frames
         if self.crops_output:
             feeds[md.OUT_FRAMES_NAME] = np.array([n], dtype=np.int64)
+        try:
             (y,) = self._session.run([md.OUTPUT_NAME], feeds)
-            return y
-        (y,) = self._session.run([md.OUTPUT_NAME], feeds)
-        return y if n == w else y[:, w - n :]
+        except Exception as e:  # onnxruntime raises its own exception types
+            if not type(e).__module__.startswith("onnxruntime"):
+                raise
+            raise ValueError(f"{self.path}: the model failed to run ({e})") from None
+        frames = n if self.crops_output else w
+        expected = (feeds[md.INPUT_NAME].shape[0], frames, OUT_DIM)
+        if not isinstance(y, np.ndarray) or y.shape != expected:
+            got = getattr(y, "shape", type(y).__name__)
+            raise ValueError(f"{self.path}: model output {md.OUTPUT_NAME!r}: expected shape {expected} (B, frames, "
+                             f"2 hands x {N_HAND} joints x 6D), got {got}")  # fmt: skip
+        _finite(y, f"{self.path}: model output {md.OUTPUT_NAME!r}", "output")
+        return y if frames == n else y[:, w - n :]
 
     # -- axis-angle interface ---------------------------------------------------------------------
 
@@ -354,10 +377,8 @@ class HandGenerator:
             y = self._run({md.INPUT_NAME: x}, w)[:, frames]
         c2 = clock() if clock else 0.0
         n = y.shape[1]
-        if np.isfinite(y).all():
-            hands_q = finite_sixd_to_quat(y.reshape(b * n, 2, N_HAND, 6)).reshape(b, n, 2, N_HAND, 4)
-        else:  # network_output_quat's error
-            hands_q = np.stack([self.network_output_quat(yi) for yi in y])
+        # _run checked the output's shape and that it is finite
+        hands_q = finite_sixd_to_quat(y.reshape(b * n, 2, N_HAND, 6)).reshape(b, n, 2, N_HAND, 4)
         c3 = clock() if clock else 0.0
         us = None
         if ood_from is not None:

@@ -12,9 +12,10 @@ from pathlib import Path
 from typing import Any
 
 from b2h_robot.common.validate import ConfigError, Fields, read_toml
+from b2h_robot.model.generator import max_threads
 from b2h_robot.node.log import LOG_FORMATS, LOG_LEVELS
 from b2h_robot.node.loop import RATE_RANGE_HZ, SYNC_MODES, LoopConfig
-from b2h_robot.node.stream import MODEL_WINDOW_FRAMES, StreamConfig
+from b2h_robot.node.stream import MAX_HISTORY_SAMPLES, MODEL_WINDOW_FRAMES, StreamConfig
 from b2h_robot.sinks.registry import SINK_SCHEMES
 from b2h_robot.skeleton.anatomy import NAMED_SHAPES
 from b2h_robot.sources.registry import SOURCE_SCHEMES
@@ -67,7 +68,7 @@ _SCHEMA: dict[str, dict[str, tuple[tuple[type, ...], str]]] = {
         "path": ((str,), "a path to an .onnx model, a shipped model's name ('default', 'small'), "
                          "or '' for the shipped default"),
         "mode": ((str,), f"one of {MODES}"),
-        "threads": ((int,), "an integer >= 1 (onnxruntime intra-op threads)"),
+        "threads": ((int,), "an integer >= 1 and at most this machine's CPU count (onnxruntime intra-op threads)"),
     },
     "stream": {
         "lookahead_frames": ((int,), f"an integer in [0, {_W - 1}] (below the streaming window, checked "
@@ -81,7 +82,7 @@ _SCHEMA: dict[str, dict[str, tuple[tuple[type, ...], str]]] = {
         "max_gap_s": (_NUM, "a positive number of seconds"),
         "rest_shape": ((str,), f"one of {NAMED_SHAPES}"),
         "clock_resync_s": (_NUM, "a positive number of seconds"),
-        "history_samples": ((int,), f"an integer >= {2 * _W}"),
+        "history_samples": ((int,), f"an integer in [{2 * _W}, {MAX_HISTORY_SAMPLES}]"),
         "window_frames": ((int,), "0 (the model's streaming window) or a multiple of 4 up to the model's window"),
         "ood_prior": ((bool,), "true or false (the out-of-distribution prior, also in planned mode)"),
         "ood_smooth_s": (_NUM, "a positive number of seconds"),
@@ -130,8 +131,9 @@ def parse_config(raw: dict[str, Any], where: str = "<config>") -> NodeConfig:
     if mode == "planned" and not source.startswith("replay:"):
         raise f.fail("source.uri", "must be a replay: URI in planned mode", source)
     threads = get("model", "threads", 1)
-    if threads < 1:
-        raise f.fail("model.threads", "must be an integer >= 1", threads)
+    if not 1 <= threads <= max_threads():
+        raise f.fail("model.threads", f"must be an integer >= 1 and at most this machine's CPU count "
+                                      f"({max_threads()}; onnxruntime intra-op threads)", threads)  # fmt: skip
     speed = get("planned", "speed", None)
     if speed is not None and not speed > 0:
         raise f.fail("planned.speed", "must be a number > 0", speed)

@@ -155,6 +155,10 @@ class StreamDriver:
     def ood_summary(self) -> dict[str, Any]:
         return self.stream.ood_summary()
 
+    def model_error_summary(self) -> dict[str, Any] | None:
+        """The windows the model failed (None: none; :meth:`StreamingInference.model_error_summary`)."""
+        return self.stream.model_error_summary()
+
     def tick(self, now: float) -> StreamOutput:
         return self.stream.tick(now)
 
@@ -355,10 +359,23 @@ class Node:
                 prof.thread_stop(LOOP_THREAD)
                 prof.stop(self.seq)
             self.shutdown()
+            self._report_model_errors()
             self._wall = (self._wall[0], time.monotonic())
             self._cpu = (self._cpu[0], time.process_time())
             log_event("node_stopped", frames_out=self.seq, failed=self.failed)
         return self.metrics_dict()
+
+    def _report_model_errors(self) -> None:
+        """A summary warning if the model failed windows; a run in which every window failed (the hands never left
+        rest) is a failed run (exit 1), as one whose sink failed."""
+        summary = getattr(self.driver, "model_error_summary", lambda: None)()
+        if not summary:
+            return
+        every = summary["windows_ok"] == 0
+        log_event("model_error_summary", logging.ERROR if every else logging.WARNING, **summary)
+        if every and self.failed is None:
+            self.failed = (f"model {summary['model']}: every window failed ({summary['failed_windows']}), the hands "
+                           f"stayed at rest: {summary['first_error']}")  # fmt: skip
 
     # -- loops -------------------------------------------------------------------------------------
 

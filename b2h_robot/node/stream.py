@@ -43,6 +43,7 @@ Pipeline, all on the node clock (monotonic seconds):
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import queue
 import threading
@@ -53,6 +54,7 @@ from typing import Protocol
 import numpy as np
 
 from b2h_robot.model.ood import EASED_THRESHOLD, note_prior_off
+from b2h_robot.node.log import log_event
 from b2h_robot.node.metrics import NodeMetrics, OodTally, ood_prior_status
 from b2h_robot.node.profile import LOOP_THREAD, WORKER_THREAD, StageProfile
 from b2h_robot.skeleton.anatomy import named_shape
@@ -93,6 +95,14 @@ MODEL_WINDOW_FRAMES = 64
 #: (weights 0.45, 0.91, 1 instead of 0.5, 1) brings the streamed jerk back to the plain windows' for the shipped
 #: model (docs/node.md, "Speculative windows"; 1.025 for the default of 2026-12-17, 1.05 for that of 2026-12-24)
 SPECULATIVE_BLEND = 1.1
+
+#: the most arm samples ``[stream] history_samples`` may hold: a minute at 1 kHz (12 MB at 200 bytes a sample).
+#: The ring fills up to its size before it drops the samples older than the window + 1 s (about 3 s), so a size
+#: beyond that at the input's rate only costs memory
+MAX_HISTORY_SAMPLES = 60_000
+
+#: after a model's first failing window is logged, further failures are counted in one warning at most this often
+MODEL_ERROR_LOG_EVERY_S = 5.0
 
 
 @dataclass
@@ -138,8 +148,10 @@ class StreamConfig:
                 raise bad(f, "must be a positive number of seconds")
         if self.max_gap_s < self.gap_s:
             raise bad("max_gap_s", f"must be >= gap_s ({self.gap_s})")
-        if not isinstance(self.history_samples, int) or self.history_samples < 2 * window_frames:
-            raise bad("history_samples", f"must be an integer >= {2 * window_frames}")
+        hs = self.history_samples
+        if isinstance(hs, bool) or not isinstance(hs, int) or not 2 * window_frames <= hs <= MAX_HISTORY_SAMPLES:
+            raise bad("history_samples", f"must be an integer in [{2 * window_frames}, {MAX_HISTORY_SAMPLES}] "
+                                         "(arm samples; a minute at 1 kHz at most)")  # fmt: skip
         if not isinstance(self.window_frames, int) or self.window_frames < 0 or self.window_frames % 4:
             raise bad("window_frames", "must be 0 (the model's streaming window) or a positive multiple of 4")
         rest_hands(self.rest_shape)  # raises naming the shape
@@ -317,12 +329,31 @@ def speculative_pair(arms_q: np.ndarray) -> np.ndarray:
     return pair
 
 
+def bad_hands(q: object, frames: tuple[int, ...]) -> str | None:
+    """What is wrong with one window's hands from a generator (None: unit quaternions ``(frames, 2, 16, 4)``,
+    finite).  :class:`~b2h_robot.model.HandGenerator` checks its output itself; this guards any generator."""
+    shape = getattr(q, "shape", None)
+    if shape != (*frames, 2, N_HAND, 4):
+        return f"the generator gave hands of shape {shape}, expected {(*frames, 2, N_HAND, 4)}"
+    if not np.isfinite(q).all():
+        return f"the generator gave {int(np.count_nonzero(~np.isfinite(q)))} non-finite hand value(s) (NaN or inf)"
+    return None
+
+
+def error_text(e: BaseException) -> str:
+    """A model error for the logs: a ValueError's message (it names the model file and what is wrong), else the
+    exception's type too."""
+    text = str(e).strip() or type(e).__name__
+    return text if type(e) is ValueError else f"{type(e).__name__}: {text}"
+
+
 class _InferenceWorker:
     """One background thread running the model (onnxruntime releases the GIL while it computes)."""
 
     def __init__(self, gen: Generator, frames: slice, ood: bool = False, profile: StageProfile | None = None) -> None:
         self.gen = gen
         self.frames = frames
+        self._n = (len(range(*frames.indices(int(gen.window_frames)))),)  # the frames of a window's hands
         self.ood = ood
         self.profile = profile
         self._jobs: queue.Queue = queue.Queue(maxsize=1)
@@ -362,16 +393,18 @@ class _InferenceWorker:
                 c0 = time.perf_counter()
                 qs: list = [None] if spec_t0 is None else [None, None]
                 us: list = [None] * len(qs)
+                errs: list = [None] * len(qs)
                 try:
                     qs, us = window_hands(self.gen, arms_q, self.frames, ood_from if self.ood else None, prof,
                                           WORKER_THREAD)  # fmt: skip
-                    qs = [q if q.shape[1:] == (2, N_HAND, 4) and np.isfinite(q).all() else None for q in qs]
-                except Exception:  # noqa: BLE001 - reported as a model error on the loop's thread
-                    qs = [None] * len(us)
+                    errs = [bad_hands(q, self._n) for q in qs]
+                    qs = [None if e else q for q, e in zip(qs, errs, strict=True)]
+                except Exception as e:  # noqa: BLE001 - reported as a model error on the loop's thread
+                    qs, errs = [None] * len(us), [error_text(e)] * len(us)
                 dt = time.perf_counter() - c0
-                self._done.put((t0, qs[0], dt, tick, us[0], False))
+                self._done.put((t0, qs[0], dt, tick, us[0], False, errs[0]))
                 if spec_t0 is not None:
-                    self._done.put((spec_t0, qs[1], 0.0, tick, us[1], True))
+                    self._done.put((spec_t0, qs[1], 0.0, tick, us[1], True, errs[1]))
                 self._busy.clear()
         finally:
             if prof is not None:
@@ -469,6 +502,15 @@ class StreamingInference:
         self._ood_tally = OodTally(EASED_THRESHOLD, self._ood_u)
         #: per-stage CPU accounting (``b2h-robot run --profile``); None = off
         self.profile: StageProfile | None = None
+        # windows the model failed (the hands hold the last good window's pose, or rest): logged at the first,
+        # then counted at most every MODEL_ERROR_LOG_EVERY_S, and summed up at the end (model_error_summary)
+        self.model_name = str(getattr(generator, "path", type(generator).__name__))
+        self._model_failures = 0
+        self._first_model_error: str | None = None
+        self._last_model_error: str | None = None
+        self._model_errors_unlogged = 0
+        self._model_error_logged_at = 0.0
+        self._log_clock = time.monotonic  # the rate limit is wall time (for people), also in virtual-time runs
 
     # -- background inference ---------------------------------------------------------------------
 
@@ -484,9 +526,9 @@ class StreamingInference:
     def _collect(self) -> None:
         if self._worker is None:
             return
-        for t0, q, dt, _tick, u, speculative in self._worker.results():
+        for t0, q, dt, _tick, u, speculative, err in self._worker.results():
             if q is None:
-                self.metrics.inc("model_errors")
+                self._model_failed(err or "the window failed")
                 continue
             if self._epoch_t0 is not None and t0 < self._epoch_t0:
                 continue  # computed on a history that has been reset since
@@ -591,19 +633,57 @@ class StreamingInference:
             prof.add(LOOP_THREAD, "window resample", prof.clock() - c0)
         try:
             qs, us = window_hands(self.gen, arms_q, self._frames, ood_from if self.ood_on else None, prof, LOOP_THREAD)
-        except ValueError:
-            self.metrics.inc("model_errors")
+        except ValueError as e:
+            for _ in range(2 if spec_t0 is not None else 1):
+                self._model_failed(error_text(e))
             return False
         t2 = self._clock()
-        if any(q.shape != (self.W - self.first_frame, 2, N_HAND, 4) or not np.isfinite(q).all() for q in qs):
-            self.metrics.inc("model_errors")
+        errs = [bad_hands(q, (self.W - self.first_frame,)) for q in qs]
+        for e in errs:  # each window on its own, as on the worker
+            if e is not None:
+                self._model_failed(e)
+        if spec_t0 is not None and errs[1] is None:
+            self._spec = (spec_t0, qs[1], us[1])
+        if errs[0] is not None:
             return False
         self._add_window(win_t0, qs[0], us[0])
-        if spec_t0 is not None:
-            self._spec = (spec_t0, qs[1], us[1])
         self.metrics.observe("resample", t1 - t0)
         self.metrics.observe("infer", t2 - t1)
         return True
+
+    def _model_failed(self, error: str) -> None:
+        """A window the model failed (``error`` says why): counted, and the user told (rate-limited)."""
+        self.metrics.inc("model_errors")
+        self._model_failures += 1
+        self._last_model_error = error
+        now = self._log_clock()
+        if self._first_model_error is None:
+            self._first_model_error = error
+            self._model_error_logged_at = now
+            log_event("model_error", logging.WARNING, model=self.model_name, error=error,
+                      effect="the window is dropped; the hands keep the last good window's pose, or rest",
+                      note=f"further failures are counted every {MODEL_ERROR_LOG_EVERY_S:g} s")  # fmt: skip
+            return
+        self._model_errors_unlogged += 1
+        if now - self._model_error_logged_at >= MODEL_ERROR_LOG_EVERY_S:
+            log_event("model_errors", logging.WARNING, model=self.model_name,
+                      failed_windows=self._model_errors_unlogged, failed_windows_total=self._model_failures,
+                      windows_ok=int(self.metrics.counters["inferences"]), error=error)  # fmt: skip
+            self._model_errors_unlogged = 0
+            self._model_error_logged_at = now
+
+    def model_error_summary(self) -> dict | None:
+        """The windows the model failed so far (None: none): the model, how many failed and how many joined the
+        output (``windows_ok``), the first and the last error."""
+        if not self._model_failures:
+            return None
+        return {
+            "model": self.model_name,
+            "failed_windows": self._model_failures,
+            "windows_ok": int(self.metrics.counters["inferences"]),
+            "first_error": self._first_model_error,
+            "last_error": self._last_model_error,
+        }
 
     def _add_window(self, t0: float, q: np.ndarray, u: float | None) -> None:
         """A finished window joins the blend (and its unfamiliarity becomes the prior's target)."""
@@ -723,11 +803,11 @@ class StreamingInference:
             return False
         if self.history.n == 0:
             return False
-        if self._infer():
-            self._ticks_since_infer = 0
-            self._new_since_infer = False
-            return True
-        return False
+        ok = self._infer()
+        # a window that failed is spent too: the next try is the next one due (as on the worker), not every tick
+        self._ticks_since_infer = 0
+        self._new_since_infer = False
+        return ok
 
     def step(self, now: float) -> StreamOutput:
         """One tick exactly as the node runs it: emit the pose, then infer if due (offline use, tests)."""
