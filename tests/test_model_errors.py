@@ -265,3 +265,43 @@ def test_a_model_error_in_a_record_node_run_in_process(broken, clip, tmp_path):
     m = node.run()
     assert m["failed"] and str(broken["nan"]) in m["failed"] and m["counters"]["model_errors"] > 0
     assert load_clip(tmp_path / "r.npz").n_frames == m["frames_out"]
+
+
+class _Outage(_Flaky):
+    """The shipped model failing calls ``fail_from`` < n <= ``fail_to`` only: a model that breaks, then recovers."""
+
+    def __init__(self, gen: HandGenerator, fail_from: int, fail_to: int) -> None:
+        super().__init__(gen, fail_from)
+        self.fail_to = fail_to
+
+    def predict_window_quat(self, arms, frames, **kw):
+        self.calls += 1
+        if self.fail_from < self.calls <= self.fail_to:
+            raise ValueError(self.ERROR)
+        return self.gen.predict_window_quat(arms, frames, **kw)
+
+
+def test_a_model_that_keeps_failing_mid_run_eases_the_hands_to_rest_and_back():
+    """Live input, the model failing for 1.5 s after two good seconds: the hands hold the last good pose for
+    stall_timeout_s, ease to rest (status stalled, counted once in model_stalls), and come back once it recovers."""
+    gen = _Outage(HandGenerator("small"), fail_from=60, fail_to=105)  # calls 61..105 fail (one per 2 ticks)
+    stream = StreamingInference(gen, StreamConfig(speculate=False, ood_prior=False), rate_hz=60.0)
+    rest = rest_hands("relaxed")
+    arms = _arms(180)
+    outs, calls = [], []
+    for i in range(360):  # 6 s at 60 Hz, 30 fps input
+        if i % 2 == 0:
+            stream.push(ArmFrame(t_s=i / 60, arms_aa=arms[i // 2], t_arrival_s=i / 60))
+        outs.append(stream.step(i / 60))
+        calls.append(gen.calls)
+    status = [o.status for o in outs]
+    dist = [float(np.abs(o.hands_aa - rest).max()) for o in outs]
+    t_fail = calls.index(61)  # the tick of the first failed window
+    t_back = calls.index(106)  # the first good one after the outage
+    assert status[t_fail - 1] == "ok" and dist[t_fail - 1] > 0.05  # live hands before it
+    # for stall_timeout_s (0.25 s, 15 ticks) the last good pose holds; then ease_s (0.5 s, 30 ticks) to rest
+    assert status[t_fail + 10] == "ok" and dist[t_fail + 10] > 0.05
+    assert status[t_fail + 20] == "stalled"
+    assert all(d < 1e-4 for d in dist[t_fail + 50 : t_back])
+    assert stream.metrics.counters["model_stalls"] == 1 and stream.metrics.counters["model_errors"] == 45
+    assert status[-1] == "ok" and dist[-1] > 0.05  # recovered: live again, eased back in

@@ -31,7 +31,8 @@ Pipeline, all on the node clock (monotonic seconds):
    :data:`SPECULATIVE_BLEND` times that with speculation; slerp from the pose the previous windows give to
    the new window's pose at the same time), so the output never jumps.
 6. **Stall and resume.** With no accepted input for ``stall_timeout_s`` the hands ease to the rest
-   pose over ``ease_s`` (smoothstep) and the arms hold; when input returns they ease back.
+   pose over ``ease_s`` (smoothstep) and the arms hold; when input returns they ease back.  So do they while
+   the model fails every window for longer than ``stall_timeout_s`` (``model_stalls``).
 7. **Out-of-distribution prior** (``ood_prior``, on by default; needs ``b2h.ood`` in the model, see
    :mod:`b2h_robot.model.ood`): each inference window also yields its unfamiliarity in [0, 1]; the
    node follows it with a first-order filter (time constant ``ood_smooth_s``) and slerps the live
@@ -483,6 +484,7 @@ class StreamingInference:
         self._last_arms = np.zeros((N_ARM, 3))
         self._last_tick_now: float | None = None
         self._stalled = True
+        self._model_failing = False
         # the window's frame times before its end (seconds)
         self._window_offsets_s = (np.arange(self.W, dtype=np.float64) - (self.W - 1)) / self.fps
         # the window frames a tick can read: from one before W - 1 - L (float rounding) to the end
@@ -511,6 +513,9 @@ class StreamingInference:
         self._model_errors_unlogged = 0
         self._model_error_logged_at = 0.0
         self._log_clock = time.monotonic  # the rate limit is wall time (for people), also in virtual-time runs
+        #: node time of the first of the failed windows since the last good one (None: the last window was good);
+        #: failing for longer than stall_timeout_s eases the hands to rest as a stalled input does
+        self._failing_since: float | None = None
 
     # -- background inference ---------------------------------------------------------------------
 
@@ -655,13 +660,16 @@ class StreamingInference:
         """A window the model failed (``error`` says why): counted, and the user told (rate-limited)."""
         self.metrics.inc("model_errors")
         self._model_failures += 1
+        if self._failing_since is None and self._last_tick_now is not None:
+            self._failing_since = self._last_tick_now
         self._last_model_error = error
         now = self._log_clock()
         if self._first_model_error is None:
             self._first_model_error = error
             self._model_error_logged_at = now
             log_event("model_error", logging.WARNING, model=self.model_name, error=error,
-                      effect="the window is dropped; the hands keep the last good window's pose, or rest",
+                      effect="the window is dropped; the hands keep the last good window's pose, and ease to rest "
+                             "if the model keeps failing",
                       note=f"further failures are counted every {MODEL_ERROR_LOG_EVERY_S:g} s")  # fmt: skip
             return
         self._model_errors_unlogged += 1
@@ -691,6 +699,7 @@ class StreamingInference:
             self._ood_target = u
         self._windows.append((HandWindow(t0, self.fps, q, self.W), self._tick))
         self.metrics.inc("inferences")
+        self._failing_since = None
 
     def _take_speculative(self) -> bool:
         """Use the window computed ahead if it ends at the newest arm sample (within half a model frame); either
@@ -733,15 +742,22 @@ class StreamingInference:
         if stalled and not self._stalled:
             self.metrics.inc("stalls")
         self._stalled = stalled
+        # the model has failed every window for a while: the hands ease to rest as on a stall (the input is still
+        # live, so inference goes on trying and the hands come back with the next good window)
+        model_failing = self._failing_since is not None and now - self._failing_since > self.cfg.stall_timeout_s
+        if model_failing and not self._model_failing:
+            self.metrics.inc("model_stalls")
+        self._model_failing = model_failing
+        resting = stalled or model_failing
         self._ticks_since_infer += 1
         t_emit = (h.t_last if h.n else now) - self.cfg.lookahead_frames / self.fps
         t0 = self._clock()
         arms_q = h.at(t_emit) if h.n else None
-        if not stalled and self._windows:
+        if not resting and self._windows:
             live = self._blended(t_emit)
             self._last_live_q = self._ood_ease(live, dt) if self.ood_on else live
         rate = dt / self.cfg.ease_s
-        self._live_w = max(0.0, self._live_w - rate) if stalled or not self._windows else min(1.0, self._live_w + rate)
+        self._live_w = max(0.0, self._live_w - rate) if resting or not self._windows else min(1.0, self._live_w + rate)
         w = _smoothstep(self._live_w)
         if w >= 1.0:
             hands_q = self._last_live_q
@@ -753,7 +769,7 @@ class StreamingInference:
         if arms_q is not None:  # six rotations in Python floats (ArmHistory.at)
             self._last_arms = np.array(unit_quats_to_aa_floats(arms_q))
         self.metrics.observe("blend", self._clock() - t0)
-        if stalled:
+        if resting:
             status = "stalled"
         elif self.warming_up:
             status = "warmup"
