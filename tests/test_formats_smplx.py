@@ -93,7 +93,7 @@ def test_unknown_npz_and_suffix(tmp_path):
         read_motion(tmp_path / "missing.bvh")
     r = tmp_path / "broken.npz"
     r.write_bytes(b"not a zip")
-    with pytest.raises(ClipFormatError, match="not a readable"):
+    with pytest.raises(ClipFormatError, match=r"broken\.npz: not an \.npz archive \(a zip of \.npy arrays\)"):
         read_motion(r)
 
 

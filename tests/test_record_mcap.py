@@ -135,22 +135,85 @@ def test_uri_and_errors(tmp_path):
         read_motion(empty)
 
 
-def test_a_recording_cut_off_by_a_crash_reads_up_to_the_cut(tmp_path, gesture_clip):
-    """A node killed mid-run leaves an MCAP without its summary (and a half-written last record): the poses before
-    the cut are read, at the recorded rate, and meta["truncated"] says so; replay and convert take it."""
+def test_a_recording_cut_off_by_a_crash_is_an_error_unless_partial(tmp_path, gesture_clip, capsys):
+    """A node killed mid-run leaves an MCAP without its summary (and a half-written last record): reading it is an
+    error naming the file and how many poses precede the cut, as a truncated BVH is; ``partial`` (convert --partial,
+    replay:, show) reads the poses before the cut, at the recorded rate, with meta["truncated"] and a warning."""
     mcap, npz = _record(tmp_path, gesture_clip)
     ref = load_clip(npz)
     data = mcap.read_bytes()
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: len(data) * 2 // 3])  # the summary and a third of the messages gone, mid-record
-    back = read_motion(cut)
+    with pytest.raises(ClipFormatError, match=r"cut\.mcap: a truncated or damaged MCAP recording: only its first "
+                       r"\d+ poses .* the rest is lost") as e:
+        read_motion(cut)
+    assert "--partial" in str(e.value)
+    back = read_motion(cut, partial=True)
     assert "truncated" in back.meta and "read up to it" in back.meta["truncated"]
     assert back.fps == 30 and 0.4 * ref.n_frames < back.n_frames < 0.8 * ref.n_frames
+    assert f"only its first {back.n_frames} poses" in str(e.value)
     np.testing.assert_allclose(back.arms, ref.arms[: back.n_frames], atol=1e-5)
+    capsys.readouterr()
+    # convert: an error (exit 1, nothing written) naming the file; --partial converts the poses before the cut
     out = tmp_path / "cut.npz"
-    assert main(["convert", str(cut), "--out", str(out)]) == 0
+    assert main(["convert", str(cut), "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert f"error: {cut}: a truncated or damaged MCAP recording" in err and "Traceback" not in err
+    assert not out.exists()
+    assert main(["convert", str(cut), "--out", str(out), "--partial"]) == 0
+    err = capsys.readouterr().err
+    assert f"warning: {cut}: a truncated or damaged MCAP recording, {back.n_frames} poses recovered" in err
     assert load_clip(out).n_frames == back.n_frames
+    # replay: plays the poses before the cut, with the same warning
+    rec = tmp_path / "again.npz"
+    assert main(["run", "--source", f"replay:{cut}?speed=0", "--sink", f"record:{rec}", "--rate", "30",
+                 "--log-level", "error"]) == 0  # fmt: skip
+    assert f"warning: {cut}: a truncated or damaged MCAP recording, {back.n_frames} poses recovered" in (
+        capsys.readouterr().err
+    )
+    # cut before its first whole pose: an error saying so, for partial reads too
+    head = tmp_path / "head.mcap"
+    head.write_bytes(data[:2000])
+    for partial in (False, True):
+        with pytest.raises(ClipFormatError, match=r"head\.mcap: a truncated or damaged MCAP recording: no whole pose"):
+            read_motion(head, partial=partial)
     # a file that is damaged from its start is still refused, naming the file
     (tmp_path / "junk.mcap").write_bytes(data[:20] + b"\xff" * 200)
     with pytest.raises(ClipFormatError, match="junk.mcap: not a readable MCAP recording"):
         read_motion(tmp_path / "junk.mcap")
+
+
+def _tf_mcap(path: Path, meta_fps: str | None, dt_s: float, n: int = 5) -> Path:
+    """A small MCAP of /tf poses (zero pose) ``dt_s`` apart, with a ``b2h`` metadata ``fps`` unless None."""
+    from mcap_ros2.writer import Writer
+
+    from b2h_robot.formats import ros2_bag as bag
+
+    with path.open("wb") as f:
+        w = Writer(f)
+        schema = w.register_msgdef(bag.TF_MESSAGE, bag.msgdef(bag.TF_MESSAGE))
+        if meta_fps is not None:
+            w.add_metadata(bag.METADATA_NAME, {"fps": meta_fps})
+        for i in range(n):
+            t_ns = 1_000_000_000 + int(round(i * dt_s * 1e9))
+            msg = bag.tf_message(np.zeros((6, 3)), np.zeros((2, 16, 3)), t_ns)
+            w.write_message(bag.TOPIC_TF, schema, msg, log_time=t_ns, publish_time=t_ns, sequence=i)
+        w.finish()
+    return path
+
+
+def test_a_recording_rate_that_is_not_a_plausible_number_names_file_and_field(tmp_path, capsys):
+    assert read_motion(_tf_mcap(tmp_path / "ok.mcap", "60", 1 / 60)).fps == 60
+    assert read_motion(_tf_mcap(tmp_path / "stamps.mcap", None, 1 / 25)).fps == pytest.approx(25)
+    with pytest.raises(ClipFormatError, match=r"thirty\.mcap: metadata record 'b2h' key 'fps' must be a number, "
+                       r"got 'thirty'"):  # fmt: skip
+        read_motion(_tf_mcap(tmp_path / "thirty.mcap", "thirty", 1 / 30))
+    with pytest.raises(ClipFormatError, match=r"huge\.mcap: metadata record 'b2h' key 'fps' must be a plausible "
+                       r"frame rate, 1 to 1000 fps, got 1e\+300"):  # fmt: skip
+        read_motion(_tf_mcap(tmp_path / "huge.mcap", "1e300", 1 / 30))
+    with pytest.raises(ClipFormatError, match=r"dense\.mcap: the frame rate of the /tf stamps \(no 'b2h' metadata\) "
+                       r"must be a plausible frame rate, 1 to 1000 fps, got 1e\+06"):  # fmt: skip
+        read_motion(_tf_mcap(tmp_path / "dense.mcap", None, 1e-6))
+    assert main(["convert", str(tmp_path / "thirty.mcap"), "--out", str(tmp_path / "o.npz")]) == 1
+    err = capsys.readouterr().err
+    assert "thirty.mcap: metadata record 'b2h' key 'fps' must be a number" in err and "Traceback" not in err

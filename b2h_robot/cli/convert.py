@@ -16,7 +16,9 @@ from the joint names: zeggs, genea, smplx) and write a clip .npz.
 OUT is a file when there is one input, otherwise a folder (inputs keep their stem: a.bvh -> OUT/a.npz).
 Folders given as inputs are searched for .bvh / .npz files (a Body2Hands folder holding
 full_bodies2.npy is read as one clip). Every bad file is reported with the reason (file and line or
-key) and the others are still converted; the exit status is 1 if any failed.
+key) and the others are still converted; the exit status is 1 if any failed. A truncated or damaged
+.mcap recording is a bad file unless --partial, which converts the poses before the damage (a warning
+says how many).
 
 A single input that is a dataset root in its official layout (BEAT2, ZeroEGGS, GENEA, AMASS,
 Body2Hands; docs/training.md) is converted take by take into OUT/<part>/<speaker>/<take>.npz with the
@@ -44,6 +46,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar, no per-file lines")
     p.add_argument("--fps", type=float, default=None,
                    help="dataset roots: resample every take to this rate (default: keep each take's rate)")
+    p.add_argument("--partial", action="store_true",
+                   help="convert a truncated or damaged .mcap recording (the node killed) up to the damage, with a "
+                   "warning (default: such a file is an error)")
 
 
 def _expand(inputs: list[str]) -> list[Path]:
@@ -64,13 +69,15 @@ def _expand(inputs: list[str]) -> list[Path]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from b2h_robot.formats.clip import ClipFormatError, save_clip
+    from b2h_robot.formats.clip import FPS_RANGE, ClipFormatError, save_clip
     from b2h_robot.formats.joint_maps import get_joint_map
     from b2h_robot.formats.reader import read_motion
+    from b2h_robot.formats.ros2_bag import truncation_warning
     from b2h_robot.progress import progress
 
-    if args.fps is not None and not (args.fps > 0 and args.fps < 1e4):  # NaN fails both
-        print(f"error: --fps must be a positive rate in Hz, got {args.fps}", file=sys.stderr)
+    lo, hi = FPS_RANGE
+    if args.fps is not None and not (lo <= args.fps <= hi):  # NaN fails both
+        print(f"error: --fps must be a frame rate of {lo:g} to {hi:g} fps, got {args.fps}", file=sys.stderr)
         return 2
     jm = None
     if args.joint_map:
@@ -109,7 +116,10 @@ def run(args: argparse.Namespace) -> int:
     it = progress(files, total=len(files), desc="convert", disable=args.quiet or len(files) < 2)
     for f in it:
         try:
-            clip = read_motion(f, jm)
+            clip = read_motion(f, jm, partial=args.partial)
+            warning = truncation_warning(f, clip)
+            if warning:
+                print(warning, file=sys.stderr)
             if clip.n_frames == 0:
                 raise ClipFormatError(f"{f}: no frames")
             if single:

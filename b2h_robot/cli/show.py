@@ -36,6 +36,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from b2h_robot.formats.clip import ClipFormatError
     from b2h_robot.formats.reader import read_motion
+    from b2h_robot.formats.ros2_bag import truncation_warning
 
     if not 1 <= args.frames <= MAX_FRAMES:
         print(f"error: --frames must be 1 to {MAX_FRAMES} (one panel each), got {args.frames}", file=sys.stderr)
@@ -51,10 +52,13 @@ def run(args: argparse.Namespace) -> int:
         print(f"error: --out {args.out}: expected a picture file (.png, .jpg, .svg, .pdf)", file=sys.stderr)
         return 2
     try:
-        clip = read_motion(args.clip, args.joint_map)
+        clip = read_motion(args.clip, args.joint_map, partial=True)  # a cut-off recording: drawn up to the cut
     except ClipFormatError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
+    warning = truncation_warning(args.clip, clip)
+    if warning:
+        print(warning, file=sys.stderr)
     start = 0 if args.start_s is None else max(0, int(round(args.start_s * clip.fps)))
     stop = clip.n_frames if args.end_s is None else min(clip.n_frames, int(round(args.end_s * clip.fps)) + 1)
     if start >= stop:

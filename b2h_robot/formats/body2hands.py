@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from b2h_robot.formats.clip import ClipFormatError
+from b2h_robot.formats.clip import ClipFormatError, load_npy
 from b2h_robot.skeleton.joints import FINGERS, HAND_JOINTS, N_ARM, N_HAND
 from b2h_robot.skeleton.rotations import matrix_to_aa, sixd_to_matrix
 
@@ -99,11 +99,10 @@ def hands_from_b2h(hands: np.ndarray, where: str = "full_hands2.npy") -> np.ndar
 
 def _load(path: Path) -> np.ndarray:
     if not path.is_file():
-        raise ClipFormatError(f"{path}: file not found")
-    try:
-        return np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as e:
-        raise ClipFormatError(f"{path}: not a readable .npy array ({e})") from None
+        raise ClipFormatError(
+            f"{path}: file not found (a Body2Hands take folder holds full_bodies2.npy and full_hands2.npy)"
+        )
+    return load_npy(path)
 
 
 def body2hands_dirs(p: Path) -> list[Path]:

@@ -19,12 +19,24 @@ from pathlib import Path
 
 import numpy as np
 
-from b2h_robot.formats.clip import ClipFormatError
+from b2h_robot.formats.clip import FPS_RANGE, ClipFormatError, not_utf8_text
 from b2h_robot.skeleton.rotations import axis_rotation
 
 ROTATION_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
 POSITION_CHANNELS = ("Xposition", "Yposition", "Zposition")
 _ALL_CHANNELS = {c.lower(): c for c in ROTATION_CHANNELS + POSITION_CHANNELS}
+
+
+def snap_fps(frame_time_s: float) -> float:
+    """``1 / frame_time_s``, snapped to the nearest integer when within 0.1 % (``0.03333`` s -> 30 fps)."""
+    try:
+        fps = 1.0 / frame_time_s
+    except (ZeroDivisionError, OverflowError):  # 0, or a subnormal Frame Time
+        return math.inf
+    if not math.isfinite(fps) or fps <= 0:
+        return fps
+    r = round(fps)
+    return float(r) if r > 0 and abs(fps - r) / r < 1e-3 else fps
 
 
 @dataclass
@@ -84,9 +96,7 @@ class BvhMotion:
     @property
     def fps(self) -> float:
         """Frame rate; snapped to the nearest integer when within 0.1% (``0.03333`` s -> 30 fps)."""
-        fps = 1.0 / self.frame_time_s
-        r = round(fps)
-        return float(r) if r > 0 and abs(fps - r) / r < 1e-3 else fps
+        return snap_fps(self.frame_time_s)
 
     def joint_channels(self, j: int) -> np.ndarray:
         s = self.skeleton.channel_start[j]
@@ -290,6 +300,13 @@ def _parse_motion(lines: list[str], motion_line: int, n_channels: int, path: str
         raise ClipFormatError(f"{path}:{i + 2}: bad Frame Time: not a number: {ft_s!r}") from None
     if not math.isfinite(frame_time) or frame_time <= 0:
         raise ClipFormatError(f"{path}:{i + 2}: bad Frame Time: must be positive and finite, got {ft_s!r}")
+    lo, hi = FPS_RANGE
+    fps = snap_fps(frame_time)
+    if not lo <= fps <= hi:
+        raise ClipFormatError(
+            f"{path}:{i + 2}: bad Frame Time: {ft_s} s is {fps:g} fps, outside the plausible {lo:g} to {hi:g} fps "
+            f"(Frame Time {1 / hi:g} to {1 / lo:g} s)"
+        )
     first = i + 2  # 0-based index of the first frame line
     body = [(k, ln) for k, ln in enumerate(lines[first:], first) if ln.strip()]
     if len(body) > n_frames:
@@ -334,12 +351,15 @@ def read_bvh(path: str | Path) -> BvhMotion:
     """Read and parse a BVH file; errors name the file and the line."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8", errors="replace")
+        raw = path.read_bytes()
     except FileNotFoundError:
         raise ClipFormatError(f"{path}: file not found") from None
     except OSError as e:
         raise ClipFormatError(f"{path}: cannot read ({e})") from None
-    return parse_bvh_text(text, str(path))
+    not_text = not_utf8_text(raw)
+    if not_text:
+        raise ClipFormatError(f"{path}: {not_text}, not BVH text (ASCII or UTF-8; save it as UTF-8)")
+    return parse_bvh_text(raw.decode("utf-8-sig", errors="replace"), str(path))
 
 
 # --------------------------------------------------------------------------------------------- write

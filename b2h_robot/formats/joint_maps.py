@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from b2h_robot.formats.clip import ClipFormatError
+from b2h_robot.formats.clip import ClipFormatError, read_text_file
 from b2h_robot.skeleton.joints import FINGER_JOINTS, HANDS
 
 ARM_BONES = ("collar", "shoulder", "elbow", "wrist")
@@ -210,7 +210,7 @@ def load_joint_map(path: str | Path) -> JointMap:
         raise ClipFormatError(
             f"{path}: joint map file not found (built-in maps: {', '.join(BUILTIN_MAPS)})"
         )
-    text = path.read_text(encoding="utf-8")
+    text = read_text_file(path, "a joint map")
     try:
         if path.suffix.lower() == ".json":
             data = json.loads(text)

@@ -17,22 +17,26 @@ All errors are :class:`~b2h_robot.formats.clip.ClipFormatError` naming the file 
 
 from __future__ import annotations
 
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from b2h_robot.formats.clip import Clip, ClipFormatError, load_clip
+from b2h_robot.formats.clip import Clip, ClipFormatError, clip_from_arrays, load_npy, read_npz
 from b2h_robot.formats.joint_maps import JointMap
 
 SUPPORTED_SUFFIXES = (".bvh", ".npz", ".npy", ".mcap")
 B2H_FPS = 30.0
 
 
-def read_motion(path: str | Path, joint_map: JointMap | str | Path | None = None) -> Clip:
-    """Read a motion file into a canonical clip; ``joint_map`` (a map, built-in name or file) for BVH."""
+def read_motion(path: str | Path, joint_map: JointMap | str | Path | None = None, *, partial: bool = False) -> Clip:
+    """Read a motion file into a canonical clip; ``joint_map`` (a map, built-in name or file) for BVH.
+
+    ``partial``: a truncated or damaged ``.mcap`` recording is read up to the damage (``meta["truncated"]`` says
+    how far) instead of being refused; every other damaged file is refused whatever ``partial`` says."""
     path = Path(path)
     if path.is_dir():
+        if not (path / "full_bodies2.npy").exists():
+            raise ClipFormatError(_folder_without_motion(path))
         return _read_b2h(path)
     if not path.exists():
         raise ClipFormatError(f"{path}: file not found")
@@ -45,36 +49,22 @@ def read_motion(path: str | Path, joint_map: JointMap | str | Path | None = None
     if suffix == ".mcap":
         from b2h_robot.formats.ros2_bag import read_mcap_motion
 
-        return read_mcap_motion(path)
+        return read_mcap_motion(path, partial=partial)
     if suffix == ".npz":
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                keys = set(z.files)
-                if "arms" in keys:
-                    kind = "clip"
-                    data = None
-                else:
-                    kind = "smpl"
-                    data = {k: z[k] for k in z.files}
-        except (zipfile.BadZipFile, OSError, ValueError, EOFError) as e:
-            raise ClipFormatError(f"{path}: not a readable .npz ({e})") from None
-        if kind == "clip":
-            return load_clip(path)
+        data = read_npz(path)
+        if "arms" in data:
+            return clip_from_arrays(data, path)
         from b2h_robot.formats.smplx import is_smpl_npz, read_smpl_npz
 
-        if not is_smpl_npz(keys):
+        if not is_smpl_npz(set(data)):
             raise ClipFormatError(
-                f"{path}: neither a clip (key 'arms') nor SMPL-X/SMPL+H parameters (key 'poses'); found {sorted(keys)}"
+                f"{path}: neither a clip (key 'arms') nor SMPL-X/SMPL+H parameters (key 'poses'); found {sorted(data)}"
             )
         return read_smpl_npz(path, data)
     if suffix == ".npy":
         if path.name in ("full_bodies2.npy", "full_hands2.npy"):
             return _read_b2h(path.parent)
-        try:
-            arr = np.load(path, mmap_mode="r", allow_pickle=False)
-            shape = arr.shape
-        except (OSError, ValueError) as e:
-            raise ClipFormatError(f"{path}: not a readable .npy array ({e})") from None
+        shape = load_npy(path, mmap_mode="r").shape
         if len(shape) == 3 and shape[1:] == (21, 3):
             raise ClipFormatError(
                 f"{path}: holds hand keypoints {shape}, not joint rotations; it cannot become a clip"
@@ -83,6 +73,31 @@ def read_motion(path: str | Path, joint_map: JointMap | str | Path | None = None
             f"{path}: unknown .npy layout {shape}; only Body2Hands 'full_bodies2.npy' / 'full_hands2.npy' are read"
         )
     raise ClipFormatError(f"{path}: unsupported file type {suffix!r}; expected one of {SUPPORTED_SUFFIXES}")
+
+
+ACCEPTED_FOLDER = (
+    "expected a Body2Hands take folder holding full_bodies2.npy and full_hands2.npy, "
+    f"or give one motion file ({', '.join(SUPPORTED_SUFFIXES)}) instead of the folder"
+)
+
+
+def _folder_without_motion(folder: Path) -> str:
+    """Why ``folder`` cannot be read as one motion clip, naming what it holds when that helps."""
+    from b2h_robot.formats.body2hands import body2hands_dirs
+
+    nested = body2hands_dirs(folder)
+    if nested:
+        shown = ", ".join(str(d) for d in nested[:3]) + (", ..." if len(nested) > 3 else "")
+        return f"{folder}: a folder of {len(nested)} Body2Hands takes, not one take; give one of them ({shown})"
+    try:
+        files = sorted(q.name for q in folder.iterdir() if q.is_file() and q.suffix.lower() in SUPPORTED_SUFFIXES)
+    except OSError as e:
+        return f"{folder}: cannot list this folder ({e})"
+    if files:
+        shown = ", ".join(files[:3]) + (", ..." if len(files) > 3 else "")
+        return (f"{folder}: a folder, not one motion file; it holds {len(files)} motion file(s) ({shown}): "
+                "give one of them")
+    return f"{folder}: a folder with no motion file; {ACCEPTED_FOLDER}"
 
 
 def _read_b2h(folder: Path) -> Clip:

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from b2h_robot.formats.clip import Clip, ClipFormatError
+from b2h_robot.formats.clip import Clip, ClipFormatError, check_fps
 from b2h_robot.skeleton.body import BODY_POINTS, arm_fk
 from b2h_robot.skeleton.hand import HAND_PARENTS, hand_fk, rest_joint_positions
 from b2h_robot.skeleton.joints import ARM_JOINTS, FINGERS, FINGERTIP_KEYPOINTS, HAND_JOINTS, HANDS
@@ -220,13 +220,15 @@ def _mcap_reader():
 N_POSE_FRAMES = sum(1 for s in FRAME_TREE.sources if s[0] in ("arm", "hand"))
 
 
-def read_mcap_motion(path: str | Path) -> Clip:
+def read_mcap_motion(path: str | Path, *, partial: bool = False) -> Clip:
     """The input arms and predicted hands of a recording (its ``/tf`` messages) as a clip at the recorded rate.
 
     ``extra["t_s"]`` holds each pose's stamp relative to the first (s) and every recorded hand's commands are
     in ``extra["robot_<hand>"]`` (rad) with their joint names in ``meta``, as in a ``.npz`` recording.  A recording
-    cut off (the node killed, the disk full) has no summary at its end and a half-written last record: it is read
-    from its start up to the cut, and ``meta["truncated"]`` says so.
+    cut off (the node killed, the disk full) has no summary at its end and a half-written last record, and one
+    damaged inside stops at the damage: such a file is refused (ClipFormatError naming the file and how many poses
+    precede the damage) unless ``partial``, which reads it from its start up to the damage, ``meta["truncated"]``
+    saying so (callers warn with :func:`truncation_warning`).
     """
     path = Path(path)
     make_reader, DecoderFactory = _mcap_reader()
@@ -236,24 +238,56 @@ def read_mcap_motion(path: str | Path) -> Clip:
             fps = None
             for rec in reader.iter_metadata():
                 if rec.name == METADATA_NAME and "fps" in rec.metadata:
-                    fps = float(rec.metadata["fps"])
+                    fps = _metadata_fps(path, rec.metadata["fps"])
             return _motion_clip(path, reader.iter_decoded_messages(), fps)
     except ClipFormatError:
         raise
+    except OSError as e:
+        if not path.is_file():
+            raise ClipFormatError(f"{path}: file not found" if not path.exists() else f"{path}: not a file") from None
+        first_error = f"{type(e).__name__}: {e}"
     except Exception as e:  # the mcap reader's errors: truncated file, bad magic, bad CRC, bad CDR
         first_error = f"{type(e).__name__}: {e}"
+    found: dict[str, Any] = {}
     try:
         with path.open("rb") as f:
-            found: dict[str, Any] = {}
-            clip = _motion_clip(path, _records_up_to_a_cut(f, DecoderFactory(), found), None, found)
+            clip = _motion_clip(path, _records_up_to_a_cut(f, DecoderFactory(), found, path), None, found)
     except Exception:  # noqa: BLE001 - not even its start is a b2h-robot recording: the first reader's words
         clip = None
+    if clip is None and found.get("cut") and found.get("fps") is not None:  # our recording, damaged before a pose
+        raise ClipFormatError(
+            f"{path}: a truncated or damaged MCAP recording: no whole pose before the damage ({found['cut']})"
+        )
     if clip is None or "truncated" not in clip.meta:
         raise ClipFormatError(f"{path}: not a readable MCAP recording ({first_error})") from None
+    if not partial:
+        n, span = clip.n_frames, float(clip.extra["t_s"][-1])
+        raise ClipFormatError(
+            f"{path}: a truncated or damaged MCAP recording: only its first {n} poses ({span:.2f} s) are readable, "
+            f"then a damaged record ({found.get('cut')}); the rest is lost. 'b2h-robot convert --partial' converts "
+            f"those {n} poses; replay: and show read them with a warning"
+        )
     return clip
 
 
-def _records_up_to_a_cut(f: Any, factory: Any, found: dict[str, Any]) -> Any:
+def truncation_warning(path: str | Path, clip: Clip) -> str | None:
+    """The warning line for a clip :func:`read_mcap_motion` read ``partial`` from the damaged ``.mcap`` at ``path``
+    (None for any other clip, a clip converted from such a file included: its ``meta`` keeps the note)."""
+    note = clip.meta.get("truncated")
+    if not note or Path(path).suffix.lower() != ".mcap":
+        return None
+    return f"warning: {path}: a truncated or damaged MCAP recording, {clip.n_frames} poses recovered: {note}"
+
+
+def _metadata_fps(path: Path, value: Any) -> float:
+    try:
+        fps: Any = float(value)
+    except (TypeError, ValueError):
+        fps = value  # check_fps names it
+    return check_fps(fps, str(path), f"metadata record {METADATA_NAME!r} key 'fps'")
+
+
+def _records_up_to_a_cut(f: Any, factory: Any, found: dict[str, Any], path: Path) -> Any:
     """Decoded messages ``(schema, channel, message, msg)`` of an MCAP stream read record by record from its start,
     until its end or the first damaged record (``found["cut"]`` then says what stopped it); ``found["fps"]``: the
     recorded rate from its metadata record."""
@@ -277,7 +311,7 @@ def _records_up_to_a_cut(f: Any, factory: Any, found: dict[str, Any]) -> Any:
         elif isinstance(rec, Channel):
             channels[rec.id] = rec
         elif isinstance(rec, Metadata) and rec.name == METADATA_NAME and "fps" in rec.metadata:
-            found["fps"] = float(rec.metadata["fps"])
+            found["fps"] = _metadata_fps(path, rec.metadata["fps"])
         elif isinstance(rec, Message) and rec.channel_id in channels:
             ch = channels[rec.channel_id]
             schema = schemas.get(ch.schema_id)
@@ -322,10 +356,12 @@ def _motion_clip(path: Path, messages: Any, fps: float | None, found: dict[str, 
     if fps is None:
         dt = np.diff(t)
         fps = 1.0 / float(np.median(dt)) if len(dt) and np.median(dt) > 0 else 30.0
+        fps = check_fps(fps, str(path), f"the frame rate of the {TOPIC_TF} stamps (no {METADATA_NAME!r} metadata)")
     extra: dict[str, np.ndarray] = {"t_s": t}
     meta: dict[str, Any] = {"source": f"{path.name} (MCAP recording)", "units": {"t_s": "s", "robot_*": "rad"}}
     if cut is not None:
-        meta["truncated"] = f"the file ends in a damaged record after {len(t_ns)} poses ({cut}); read up to it"
+        meta["truncated"] = (f"the file ends in a damaged record after {len(t_ns)} poses ({float(t[-1]):.2f} s; "
+                             f"{cut}); read up to it")
     by_time = {tn: i for i, tn in enumerate(np.array(t_ns)[order])}
     for hand, rows in robot.items():
         q = np.full((len(t), len(names[hand])), np.nan)

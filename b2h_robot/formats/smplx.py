@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from b2h_robot.formats.clip import Clip, ClipFormatError, read_npz
+from b2h_robot.formats.clip import Clip, ClipFormatError, check_fps, read_npz
 from b2h_robot.skeleton.joints import ARM_SMPLX_INDEX, SMPLX_LEFT_WRIST, SMPLX_RIGHT_WRIST
 
 _FPS_KEYS = ("mocap_framerate", "mocap_frame_rate", "fps", "frame_rate")
@@ -30,6 +30,7 @@ def is_smpl_npz(keys: set[str]) -> bool:
 
 
 def smpl_poses_to_clip(poses: np.ndarray, fps: float, where: str, meta: dict | None = None) -> Clip:
+    fps = check_fps(fps, where, "fps")
     poses = np.asarray(poses, dtype=np.float64)
     if poses.ndim == 2 and poses.shape[1] % 3 == 0:
         poses = poses.reshape(poses.shape[0], -1, 3)
@@ -62,12 +63,10 @@ def read_smpl_npz(path: str | Path, data: dict[str, np.ndarray] | None = None) -
     fps = None
     for k in _FPS_KEYS:
         if k in data:
-            try:
-                fps = float(np.asarray(data[k]).reshape(()))
-            except (TypeError, ValueError):
-                raise ClipFormatError(f"{path}: key {k!r} must be a scalar number, got {data[k]!r}") from None
-            if not np.isfinite(fps) or fps <= 0:
-                raise ClipFormatError(f"{path}: key {k!r} must be positive and finite, got {fps}")
+            arr = np.asarray(data[k])
+            if arr.size != 1:
+                raise ClipFormatError(f"{path}: key {k!r} must be a scalar number, got shape {arr.shape}")
+            fps = check_fps(arr, str(path), f"key {k!r}")
             break
     if fps is None:
         raise ClipFormatError(f"{path}: missing key 'mocap_framerate' or 'mocap_frame_rate' (found {sorted(keys)})")

@@ -47,7 +47,8 @@ def _flatten(d: dict[str, Any], prefix: str = "") -> list[dict[str, str]]:
 
 #: Messages are written in zstd-compressed chunks of this many bytes (uncompressed): what a crash (the node killed,
 #: the power cut) can lose is the chunk not yet written, about 0.2 s of a 60 Hz recording with two robot hands;
-#: the chunks before it stay readable (``formats.ros2_bag.read_mcap_motion`` reads up to the cut).  The writer's
+#: the chunks before it stay readable (``formats.ros2_bag.read_mcap_motion(..., partial=True)`` reads up to the
+#: cut).  The writer's
 #: default, 1 MiB, would put seconds at risk.
 CHUNK_BYTES = 64 * 1024
 

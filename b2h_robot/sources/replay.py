@@ -5,11 +5,12 @@ Any file the project reads (a clip ``.npz``, BVH, SMPL-X ``.npz``) is loaded onc
 their clip time divided by ``speed``; with ``speed=0`` the replay is *unpaced*: every poll returns
 the next chunk of frames at once, stamped with clip time, and the node runs on that virtual clock
 (batch work, the demo, the lookahead evaluation).  ``loop=1`` repeats the clip forever with
-continuous timestamps.
+continuous timestamps.  A truncated ``.mcap`` recording (the node killed) plays up to the cut, with a warning.
 """
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 
@@ -25,10 +26,18 @@ UNPACED_CHUNK_FRAMES = 256
 
 
 def read_arm_motion(path: str | Path) -> Clip:
-    """Read any motion file the project supports (through the formats package) as a :class:`Clip`."""
-    from b2h_robot.formats.reader import read_motion
+    """Read any motion file the project supports (through the formats package) as a :class:`Clip`.
 
-    return read_motion(path)
+    A recording cut off by a crash (a truncated ``.mcap``) plays up to the cut, with a warning on stderr that
+    says how many poses were recovered; every other damaged file is an error naming it."""
+    from b2h_robot.formats.reader import read_motion
+    from b2h_robot.formats.ros2_bag import truncation_warning
+
+    clip = read_motion(path, partial=True)
+    warning = truncation_warning(path, clip)
+    if warning:
+        print(warning, file=sys.stderr)
+    return clip
 
 
 class ReplaySource(Source):

@@ -14,6 +14,7 @@ supported layout versions are listed in docs/training.md.
 from __future__ import annotations
 
 import csv
+import io
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from b2h_robot.formats.clip import Clip, ClipFormatError
+from b2h_robot.formats.clip import Clip, ClipFormatError, read_text_file
 
 PARTS = ("train", "val", "test")
 
@@ -105,10 +106,11 @@ def check_finger_motion(clip: Clip, where: str) -> None:
 
 def read_csv_rows(path: Path) -> list[list[str]]:
     """Rows of a small CSV file, stripped, blank lines dropped; errors name the file."""
+    text = read_text_file(path, "a CSV file")
     try:
-        with open(path, newline="", encoding="utf-8-sig") as f:
-            return [[c.strip() for c in row] for row in csv.reader(f) if any(c.strip() for c in row)]
-    except (OSError, UnicodeDecodeError, csv.Error) as e:
+        rows = csv.reader(io.StringIO(text, newline=""))
+        return [[c.strip() for c in row] for row in rows if any(c.strip() for c in row)]
+    except csv.Error as e:
         raise ClipFormatError(f"{path}: not a readable CSV file ({e})") from None
 
 
