@@ -112,6 +112,7 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from b2h_robot.cli.run import write_metrics
+    from b2h_robot.cli.synth import output_folder
     from b2h_robot.formats.clip import save_clip
     from b2h_robot.node.build import load_generator
     from b2h_robot.node.config import load_config
@@ -132,12 +133,11 @@ def run(args: argparse.Namespace) -> int:
     if not lo <= args.rate <= hi:  # the bounds of [node] rate_hz (b2h-robot run)
         print(f"b2h-robot demo: --rate must be a number of Hz in [{lo:g}, {hi:g}], got {args.rate}", file=sys.stderr)
         return 2
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    setup_logging("warning", "text")
-    cfg = load_config(None)  # the default stream settings (lookahead, blending, stall handling)
-    clip = demo_clip(args.seconds)
-    input_path = save_clip(clip, out / "input_arms.npz")
+    with output_folder(args.out, "--out") as out:  # a file there is refused; no empty folder is left if this fails
+        setup_logging("warning", "text")
+        cfg = load_config(None)  # the default stream settings (lookahead, blending, stall handling)
+        clip = demo_clip(args.seconds)
+        input_path = save_clip(clip, out / "input_arms.npz")
     print(f"demo: generated {clip.n_frames} frames ({clip.duration_s:.1f} s) of arm motion -> {input_path}")
 
     gen = load_generator(cfg.model_path, cfg.model_threads)

@@ -46,15 +46,58 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "choose it with benchmarks/stream_window.py; works on an .onnx file with --out too")
 
 
+#: What every ``b2h-robot eval --json`` report holds (b2h_robot.evaluate.report.EvalReport.to_dict and cli/eval.py),
+#: with the JSON type each must have: a file without one of them is not an evaluation.
+EVAL_JSON_KEYS: dict[str, tuple[tuple[type, ...], str]] = {
+    "model_mm": ((int, float), "a number"),
+    "median_mm": ((int, float), "a number"),
+    "frames": ((int,), "an integer"),
+    "clips": ((list,), "a list"),
+    "model": ((str,), "a string"),
+    "data": ((list,), "a list"),
+    "metric": ((str,), "a string"),
+}
+_KEPT = ("model_mm", "model_raw_mm", "median_mm", "nn_mm", "relaxed_mm", "flat_mm", "frames", "clips", "data",
+         "model", "targets", "ood", "ood_prior")
+
+
+def _read_eval_json(p: Path) -> dict:
+    """The evaluation report in ``p``, checked to be what ``b2h-robot eval --json`` writes."""
+    where = f"--scores {p}"
+    expected = "expected the output of `b2h-robot eval --json`"
+    try:
+        d = json.loads(p.read_bytes().decode("utf-8"))
+    except OSError as e:
+        raise OSError(f"{where}: cannot read it ({e.strerror or e})") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"{where}: not JSON (not UTF-8 text); {expected}") from None
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{where}: not JSON (line {e.lineno} column {e.colno}: {e.msg}); {expected}") from None
+    if not isinstance(d, dict):
+        raise ValueError(f"{where}: a JSON {type(d).__name__}, not an object; {expected}")
+    for key, (kinds, want) in EVAL_JSON_KEYS.items():
+        if key not in d:
+            raise ValueError(f"{where}: no key {key!r}; {expected}")
+        v = d[key]
+        if isinstance(v, bool) or not isinstance(v, kinds):
+            raise ValueError(f"{where}: key {key!r} must be {want}, got {json.dumps(v)[:80]}")
+    if "label" in d and not isinstance(d["label"], str):
+        raise ValueError(f"{where}: key 'label' must be a string, got {d['label']!r}")
+    return d
+
+
 def _load_scores(paths: list[Path]) -> dict:
-    out = {}
+    out: dict[str, dict] = {}
+    source: dict[str, Path] = {}
     for p in paths:
-        d = json.loads(p.read_text())
-        names = ("model_mm", "model_raw_mm", "median_mm", "nn_mm", "relaxed_mm", "flat_mm", "frames", "clips", "data",
-                 "model", "targets", "ood", "ood_prior")
-        keep = {k: d[k] for k in names if k in d}
+        d = _read_eval_json(p)
+        keep = {k: d[k] for k in _KEPT if k in d}
         keep |= {k: v for k, v in d.items() if k.endswith("_ratio") and "_vs_" in k}  # model vs baselines
-        out[str(d.get("label", p.stem))] = keep
+        label = str(d.get("label", p.stem))
+        if label in out:  # the second would replace the first in b2h.eval without a word
+            raise ValueError(f"--scores {p}: its name {label!r} (its 'label' key or file stem) is also that of "
+                             f"--scores {source[label]}; give each evaluation its own `b2h-robot eval --label`")
+        out[label], source[label] = keep, p
     return out
 
 
@@ -73,8 +116,7 @@ def run(args: argparse.Namespace) -> int:
     scores = _load_scores(args.scores) if args.scores else None
     if args.scores_only:
         if scores is None:
-            print("--scores-only needs --scores JSON", file=sys.stderr)
-            return 2
+            raise ValueError("--scores-only needs --scores JSON (the output of `b2h-robot eval --json`)")
         path = update_eval_scores(args.checkpoint, scores, args.out)
         print(f"wrote scores into {path}", file=sys.stderr)
         return 0
@@ -89,8 +131,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)", file=sys.stderr)
         return 0
     if args.out is None:
-        print("--out is required", file=sys.stderr)
-        return 2
+        raise ValueError(f"--out is required to export {args.checkpoint}")
     path = export_checkpoint(args.checkpoint, args.out, eval_scores=scores)
     from b2h_robot.model import HandGenerator
 

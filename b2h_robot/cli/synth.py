@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
 
 NAME = "synth"
 HELP = "generate the procedural gesture corpus (arms + hands, 30 fps clips) that trains the shipped model"
@@ -31,6 +34,16 @@ def _positive_int(s: str) -> int:
     return v
 
 
+def _seed(s: str) -> int:
+    try:
+        v = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {s!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {s}")
+    return v
+
+
 def _positive_float(s: str) -> float:
     v = float(s)
     if not v > 0:
@@ -41,7 +54,7 @@ def _positive_float(s: str) -> float:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--speakers", type=_positive_int, default=8, help="number of speakers (default 8)")
     p.add_argument("--minutes", type=_positive_float, default=20.0, help="minutes per speaker (default 20)")
-    p.add_argument("--seed", type=int, default=0, help="random seed; the same seed gives the same corpus (default 0)")
+    p.add_argument("--seed", type=_seed, default=0, help="random seed; the same seed gives the same corpus (default 0)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument(
@@ -61,8 +74,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "recurrent hand shape of co-speech gesture, instead of its own shape (default 0: the library's shapes)",
     )
     p.add_argument(
-        "--idle-share", type=float, default=0.5,
-        help="with --idle-arms: fraction of rests (of at least 1.5 s) that get recorded arms (default 0.5)",
+        "--idle-share", type=_share, default=0.5, metavar="P",
+        help="with --idle-arms: fraction (0-1) of rests (of at least 1.5 s) that get recorded arms (default 0.5)",
     )
 
 
@@ -86,9 +99,55 @@ def _share(s: str) -> float:
     return v
 
 
+@contextmanager
+def output_folder(path: str | Path, what: str = "--out") -> Iterator[Path]:
+    """The folder ``path``, created (with its missing parents) if need be; refused, naming ``what``, when it is a
+    file or cannot be made.  When the body fails, the folders made here that are still empty (the body's own empty
+    subfolders too) are removed again: a failed run leaves no empty folder behind."""
+    p = Path(path)
+    created = []  # the folders this makes, deepest first
+    q = p
+    while not q.exists() and q != q.parent:
+        created.append(q)
+        q = q.parent
+    if q.exists() and not q.is_dir():
+        where = "is a file" if q == p else f"{q} is a file"
+        raise ValueError(f"{what} {p}: {where}, expected a folder")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ValueError(f"{what} {p}: cannot create the folder ({e.strerror or e})") from None
+    try:
+        yield p
+    except BaseException:
+        if created:
+            _remove_empty_folders(created[0])
+            for d in created[1:]:
+                try:
+                    d.rmdir()
+                except OSError:  # not empty (or gone): what is left stays
+                    break
+        raise
+
+
+def _remove_empty_folders(top: Path) -> None:
+    """Remove ``top`` and the folders under it if they hold no file (a folder with a file stays, and its parents)."""
+    if not top.is_dir() or top.is_symlink():
+        return
+    for sub in top.iterdir():
+        if sub.is_dir() and not sub.is_symlink():
+            _remove_empty_folders(sub)
+    try:
+        top.rmdir()
+    except OSError:
+        pass
+
+
 def run(args: argparse.Namespace) -> int:
     from b2h_robot.synth import write_corpus
+    from b2h_robot.synth.generator import check_minutes
 
+    check_minutes(args.minutes, "--minutes")  # all inputs are checked before the output folder is made
     pool = None
     if args.idle_arms:
         from b2h_robot.formats.clip import ClipFormatError
@@ -102,9 +161,10 @@ def run(args: argparse.Namespace) -> int:
     extra = {} if args.shape_strength is None else {"shape_strength": args.shape_strength}
     if args.lax_share is not None:
         extra["lax_share"] = args.lax_share
-    summary = write_corpus(
-        args.out, args.speakers, args.minutes, args.seed, show_progress=not args.quiet, idle_pool=pool, **extra
-    )
+    with output_folder(args.out, "--out") as out:
+        summary = write_corpus(
+            out, args.speakers, args.minutes, args.seed, show_progress=not args.quiet, idle_pool=pool, **extra
+        )
     print(
         f"wrote {summary['n_clips']} clips, {summary['total_hours']:.2f} h "
         f"({summary['n_speakers']} speakers x {summary['minutes_per_speaker']:g} min) to {args.out} "

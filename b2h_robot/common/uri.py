@@ -1,8 +1,8 @@
 """Parsing of source and sink URIs: ``scheme:PATH?key=value&...`` and ``scheme://HOST:PORT?...``.
 
 Every query parameter is declared with a type, a default and optionally the range it must lie in; an
-unknown key, a value that does not parse or one outside its range raises :class:`UriError` naming the
-URI, the key, the value and what is allowed.  :class:`UriError` is a
+unknown key, a key given twice, a value that does not parse or one outside its range raises :class:`UriError`
+naming the URI, the key, the value and what is allowed.  :class:`UriError` is a
 :class:`~b2h_robot.common.validate.ConfigError`: URIs and configuration files fail the same way.
 """
 
@@ -67,9 +67,15 @@ def parse_uri(uri: str, scheme: str, params: dict[str, tuple]) -> ParsedUri:
         tail = tail[2:]
     rest, _, query = tail.partition("?")
     values = {k: spec[1] for k, spec in params.items()}
+    seen: dict[str, str] = {}
     for key, raw in parse_qsl(query, keep_blank_values=True):
         if key not in params:
             raise UriError(f"{uri}: unknown parameter {key!r}; known: {sorted(params)}")
+        if key in seen:
+            # No parameter takes several values by repetition (a list is comma-separated, ``hands=a,b``): a repeat
+            # is a mistake, and letting the last one win would silently drive or record something not meant.
+            raise UriError(f"{uri}: parameter {key!r} given twice ({seen[key]!r}, then {raw!r}); give it once")
+        seen[key] = raw
         v = _convert(uri, key, raw, params[key][0])
         if len(params[key]) > 2:
             lo, hi = params[key][2]

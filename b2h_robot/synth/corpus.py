@@ -18,6 +18,7 @@ from b2h_robot.synth.generator import (
     KIND_LABELS,
     LICENCE_NOTE,
     PHASES,
+    check_minutes,
     clip_lengths_s,
     generate_clip,
 )
@@ -47,8 +48,9 @@ def write_corpus(
     """
     if n_speakers < 1:
         raise ValueError(f"n_speakers: expected at least 1, got {n_speakers}")
-    if not np.isfinite(minutes) or minutes <= 0:
-        raise ValueError(f"minutes: expected a positive number, got {minutes!r}")
+    check_minutes(minutes)
+    if int(seed) < 0:
+        raise ValueError(f"seed: expected a non-negative integer, got {seed!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     styles_given = styles is not None

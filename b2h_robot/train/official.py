@@ -33,6 +33,7 @@ from torch import nn
 from b2h_robot.formats.body2hands import ADAM_HAND_INDEX, ADAM_TRANSPOSE, N_ADAM_HAND_JOINTS
 from b2h_robot.train.export import export_onnx
 from b2h_robot.train.nets import OFFICIAL_IMAGE_DIM, Generator, GeneratorConfig
+from b2h_robot.train.torch_io import load_weights_only
 
 OFFICIAL_IN_DIM = 36
 OFFICIAL_OUT_DIM = N_ADAM_HAND_JOINTS * 6  # 252
@@ -94,9 +95,7 @@ def _check_shape(name: str, arr: Any, want: tuple[int, ...], where: str) -> None
 def load_official_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
     """The generator ``state_dict`` of an official checkpoint (``weights_only`` loading)."""
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"checkpoint {path} not found")
-    ck = torch.load(path, map_location="cpu", weights_only=True)
+    ck = load_weights_only(path)  # weights-only; a file that is not a checkpoint: one line naming it
     if isinstance(ck, dict) and "state_dict" in ck:
         sd = ck["state_dict"]
     elif isinstance(ck, dict) and all(isinstance(v, torch.Tensor) for v in ck.values()):

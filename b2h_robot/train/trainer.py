@@ -40,6 +40,7 @@ from b2h_robot.skeleton.body import mirror_arms
 from b2h_robot.skeleton.hand import mirror_hands
 from b2h_robot.train.args import tempo_factor_ok
 from b2h_robot.train.nets import Discriminator, Generator, GeneratorConfig, StandardisedGenerator, temporal_deltas
+from b2h_robot.train.torch_io import load_weights_only
 
 CHECKPOINT_FORMAT = "b2h-train-checkpoint-v1"
 OOD_MAX_WINDOWS = 20000  # the OOD statistics use at most this many windows of each split (seeded subset)
@@ -682,9 +683,7 @@ def teacher_outputs(teacher: TeacherEnsemble, x: np.ndarray, batch: int = 256) -
 def load_checkpoint(path: str | Path) -> dict[str, Any]:
     """Read a training checkpoint written by :class:`Trainer` (``weights_only`` loading)."""
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"checkpoint {path} not found")
-    ck = torch.load(path, map_location="cpu", weights_only=True)
+    ck = load_weights_only(path)  # weights-only; a file that is not a checkpoint: one line naming it
     if not isinstance(ck, dict) or ck.get("format") != CHECKPOINT_FORMAT:
         fmt = ck.get("format") if isinstance(ck, dict) else None
         raise ValueError(
