@@ -37,7 +37,7 @@ def test_uri_parsing_and_errors():
     assert two.name == "mujoco:two_hands"
     for bad, msg in [
         ("mujoco:leap_right?fsp=30", "unknown parameter 'fsp'"),
-        ("mujoco:leap_right?fps=abc", "parameter 'fps' must be float, got 'abc'"),
+        ("mujoco:leap_right?fps=abc", "parameter 'fps' must be a finite number, got 'abc'"),
         ("mujoco:leap_right?width=0", r"parameter 'width' must be in \[16, 4096\], got 0"),
         ("mujoco:leap_right?render=out.avi", "mp4"),
         ("mujoco:leap_right?viewer=maybe", "viewer"),

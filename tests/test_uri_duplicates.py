@@ -65,3 +65,11 @@ def test_no_documented_uri_repeats_a_parameter():
     for uri in uris:
         keys = [k.strip("[") for k, _ in parse_qsl(uri.split("?", 1)[1].replace("[", ""), keep_blank_values=True)]
         assert len(keys) == len(set(keys)), uri
+
+
+def test_a_parameter_of_the_wrong_kind_says_what_it_must_be():
+    spec = {"rate": (float, 1.0), "n": (int, 1), "on": (bool, False)}
+    for q, words in (("rate=nan", "'rate' must be a finite number, got 'nan'"), ("n=2.5", "'n' must be an integer"),
+                     ("on=maybe", "'on' must be true or false")):  # fmt: skip
+        with pytest.raises(UriError, match=words):
+            parse_uri(f"x:thing?{q}", "x", spec)

@@ -52,7 +52,8 @@ def _convert(uri: str, key: str, raw: str, kind: type) -> Any:
             return v
         return kind(raw)
     except ValueError:
-        raise UriError(f"{uri}: parameter {key!r} must be {kind.__name__}, got {raw!r}") from None
+        words = {bool: "true or false", int: "an integer", float: "a finite number"}.get(kind, kind.__name__)
+        raise UriError(f"{uri}: parameter {key!r} must be {words}, got {raw!r}") from None
 
 
 def parse_uri(uri: str, scheme: str, params: dict[str, tuple]) -> ParsedUri:
