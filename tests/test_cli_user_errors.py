@@ -87,6 +87,7 @@ def test_bad_files_and_values_are_one_line_and_exit_2(tmp_path, capsys, monkeypa
     calls = [
         (["info", "--model", str(garbage)], "InvalidProtobuf"),
         (["eval", "--data", str(tmp_path / "nope.npz"), "--lookahead", "off"], "no such file or folder"),
+        (["eval", "--data", str(tmp_path / "nope.npz"), "--nn-segment", "0"], "--nn-segment must be"),
         (["export", str(tmp_path / "nope.pt"), "--out", str(tmp_path / "x.onnx")], "not found"),
         (["hw", "ping", "--port", "/dev/ttyNOPE", "--hand", "no_such_hand"], "unknown hand profile 'no_such_hand'"),
         (["hw", "ping", "--port", "/dev/ttyNOPE"], "give --protocol"),

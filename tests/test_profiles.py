@@ -196,7 +196,7 @@ def test_structural_errors(tmp_path):
     with pytest.raises(HandProfileError, match="unknown hand profile 'nope'"):
         load_hand_profile("nope")
     bad_rest = text.replace("rest_rad = 0.0", "rest_rad = 1.047", 1)
-    with pytest.raises(HandProfileError, match=r"rest_rad.*1\.047"):
+    with pytest.raises(HandProfileError, match=r"rest_rad.*got 1\.047$"):  # the number, not np.float64(1.047)
         load_hand_profile(_write(tmp_path, "leap_right", bad_rest))
 
 

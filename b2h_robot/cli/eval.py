@@ -78,6 +78,8 @@ def run(args: argparse.Namespace) -> int:
         if not 1 <= args.threads <= max_threads():
             raise ValueError(f"--threads must be >= 1 and at most this machine's CPU count ({max_threads()}), "
                              f"got {args.threads}")  # fmt: skip
+        if args.nn_segment < 1:
+            raise ValueError(f"--nn-segment must be a number of frames >= 1, got {args.nn_segment}")
         if args.plot is not None:  # refused before the evaluation, not after it
             check_output_path(args.plot, "--plot")
         gen = HandGenerator(args.model, intra_op_threads=args.threads)

@@ -15,6 +15,8 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 try:  # Python 3.11+
     import tomllib
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10
@@ -60,6 +62,8 @@ class Fields:
 
     def fail(self, fld: str, msg: str, value: Any = _NO_VALUE) -> ConfigError:
         """The error for field ``fld``: ``msg`` says what is wrong or allowed; ``value`` is what was found."""
+        if isinstance(value, np.generic):  # a value read out of an array: 5.0, not np.float64(5.0)
+            value = value.item()
         got = "" if value is _NO_VALUE else f", got {value!r}"
         return self.error(f"{self.where}: field '{fld or '<top level>'}': {msg}{got}")
 
