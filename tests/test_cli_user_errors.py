@@ -85,7 +85,7 @@ def test_bad_files_and_values_are_one_line_and_exit_2(tmp_path, capsys, monkeypa
     garbage = tmp_path / "garbage.onnx"
     garbage.write_bytes(b"not a model")
     calls = [
-        (["info", "--model", str(garbage)], "InvalidProtobuf"),
+        (["info", "--model", str(garbage)], "not a loadable ONNX model"),
         (["eval", "--data", str(tmp_path / "nope.npz"), "--lookahead", "off"], "no such file or folder"),
         (["eval", "--data", str(tmp_path / "nope.npz"), "--nn-segment", "0"], "--nn-segment must be"),
         (["export", str(tmp_path / "nope.pt"), "--out", str(tmp_path / "x.onnx")], "not found"),

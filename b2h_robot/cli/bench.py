@@ -35,6 +35,38 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
+def open_generator(spec: str | Path | None, option: str = "--model", **kw):
+    """The :class:`~b2h_robot.model.HandGenerator` a user names with ``option`` (a path, a shipped model's name;
+    None: the shipped default), as ``bench`` and ``info`` open it: a folder, a missing file, a file onnxruntime
+    cannot load ("not a loadable ONNX model") and an ONNX model that is not a b2h-robot generator are each one
+    error naming the file."""
+    from b2h_robot.model import SHIPPED_MODELS, HandGenerator, model_path
+
+    path = model_path(spec)
+    if path.is_dir():
+        raise IsADirectoryError(f"{option} {path}: a folder, expected an ONNX model file")
+    if not path.is_file():
+        names = ", ".join(SHIPPED_MODELS)
+        raise FileNotFoundError(f"{option} {spec}: no such file (a path, or a shipped model: {names})")
+    try:
+        return HandGenerator(path, **kw)
+    except ValueError as e:
+        text = str(e)
+        if "\n" not in text.strip():
+            raise
+        raise ValueError(" ".join(text.split())) from None  # (onnxruntime's messages can span lines)
+
+
+def check_variants_dir(folder: Path) -> Path:
+    """``--variants-dir``: a folder (made if need be) that files can be written in; else a ValueError naming it."""
+    from b2h_robot.common.paths import check_output_path
+
+    if folder.exists() and not folder.is_dir():
+        raise ValueError(f"--variants-dir {folder}: a file, expected a folder for the variant models")
+    check_output_path(folder / "variant.onnx", "--variants-dir")  # makes the folder, tries a file in it
+    return folder
+
+
 def _rss_mb() -> float:
     r = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return r / 1024.0 if sys.platform != "darwin" else r / 1024.0 / 1024.0
@@ -100,9 +132,13 @@ def run(args: argparse.Namespace) -> int:
     from b2h_robot.model.cost import flops_per_window, macs_per_window
 
     if args.runs < 1:
-        print("--runs must be >= 1", file=sys.stderr)
-        return 2
-    gen = HandGenerator(args.model, intra_op_threads=1)
+        raise ValueError(f"--runs must be >= 1, got {args.runs}")
+    if args.warmup < 0:
+        raise ValueError(f"--warmup must be >= 0, got {args.warmup}")
+    vdir = args.variants_dir
+    if vdir is not None and (args.variants or (vdir.exists() and not vdir.is_dir())):
+        check_variants_dir(vdir)  # before the timing; a file is refused even without --variants (which ignores it)
+    gen = open_generator(args.model, intra_op_threads=1)
     w = gen.window_frames
     rng = np.random.default_rng(0)
     arms_aa = np.cumsum(rng.normal(0, 0.03, (w, 6, 3)), axis=0)

@@ -12,6 +12,10 @@ DESCRIPTION = """Convert ours_wb_arm2wh_checkpoint.pth and its ours_wb_arm2wh_pr
 (body_mean_X, body_std_X, body_mean_Y, body_std_Y) to an ONNX generator that takes canonical arms
 and returns canonical 2 x 16 hand joints (Adam's 42 joints mapped by b2h_robot.formats.body2hands).
 The .pth is read with torch.load(..., weights_only=True).  Needs the train extra.
+A checkpoint with a NaN or inf weight is refused (naming the tensor) and nothing is written.
+
+The model records its training data as the Body2Hands release (CC BY-NC 4.0: non-commercial use
+only); `b2h-robot info --model OUT` and `eval` print that licence, and the import prints the notice.
 
 Note: the released checkpoint was not available to this project; the converter is tested on a
 checkpoint with exactly the official key layout and shapes.
@@ -26,15 +30,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("checkpoint", type=Path, help="the official .pth checkpoint")
     p.add_argument("--preprocess", type=Path, required=True, help="the *_preprocess_core.npz statistics")
     p.add_argument("--out", type=Path, required=True, help="ONNX file to write")
-    p.add_argument("--fps", type=float, default=30.0, help="frame rate the model was trained at (default 30)")
+    p.add_argument("--fps", type=float, default=30.0,
+                   help="frame rate the model was trained at, 1 to 1000 (default 30, the Body2Hands release's)")
 
 
 def run(args: argparse.Namespace) -> int:
+    from b2h_robot.common.paths import check_output_path
     from b2h_robot.train import require_torch
 
     require_torch()
-    from b2h_robot.train.official import import_official
+    from b2h_robot.train.official import check_fps, import_official
 
-    path = import_official(args.checkpoint, args.preprocess, args.out, fps=args.fps)
+    fps = check_fps(args.fps, "--fps")  # the options first, before the checkpoint is read
+    out = check_output_path(args.out, "--out")
+    path = import_official(args.checkpoint, args.preprocess, out, fps=fps)
     print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)", file=sys.stderr)
     return 0

@@ -24,23 +24,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "its training data and their licences); repeatable")
 
 
-def describe_model(path) -> dict:
-    """Inputs, outputs, metadata keys, training datasets and licences of one ONNX model."""
-    import onnxruntime as ort
+def describe_model(path, option: str = "--model") -> dict:
+    """Inputs, outputs, metadata keys, training datasets and licences of one b2h-robot generator.
 
+    The model is opened as ``bench`` opens it (:func:`b2h_robot.cli.bench.open_generator`): a folder, a file that
+    is not a loadable ONNX model and an ONNX model that is not a b2h-robot generator are one error naming it."""
+    from b2h_robot.cli.bench import open_generator
     from b2h_robot.formats.datasets import licence_lines, non_commercial_notice
+    from b2h_robot.model import metadata as md
 
-    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    meta = sess.get_modelmeta().custom_metadata_map
-    try:
-        training = json.loads(meta.get("b2h.training_data", "{}"))
-    except json.JSONDecodeError:
+    gen = open_generator(path, option)
+    training = gen.metadata.get(md.KEY_TRAINING_DATA) or {}
+    if not isinstance(training, dict):
         training = {}
     recs = training.get("datasets") or []
     return {
-        "inputs": [(i.name, i.shape) for i in sess.get_inputs()],
-        "outputs": [(o.name, o.shape) for o in sess.get_outputs()],
-        "metadata_keys": sorted(meta),
+        **gen.graph_io(),
         "datasets": [{k: r.get(k) for k in ("dataset", "title", "layout", "licence", "non_commercial", "split")}
                      for r in recs],
         "licence": licence_lines(training),
@@ -63,15 +62,9 @@ def collect(check: bool = False, extra_models: list | tuple = ()) -> dict:
     models = {}
     if check:
         for rel in out["folders"]["models"]["files"]:
-            models[rel] = describe_model(resource_dir("models") / rel)
-    if extra_models:
-        from b2h_robot.model import SHIPPED_MODELS, model_path
+            models[rel] = describe_model(resource_dir("models") / rel, "shipped model")
     for spec in extra_models:
-        path = model_path(spec)
-        if not path.is_file():
-            names = ", ".join(SHIPPED_MODELS)
-            raise FileNotFoundError(f"--model {spec}: no such file (a path, or a shipped model: {names})")
-        models[str(spec)] = describe_model(path)
+        models[str(spec)] = describe_model(spec)
     if models:
         out["models"] = models
     return out

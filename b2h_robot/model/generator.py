@@ -402,6 +402,15 @@ class HandGenerator:
             return self.ood.finite_window_unfamiliarity(xo)
         return float(self.ood.unfamiliarity(xo[None])[0])  # the public call's error
 
+    def graph_io(self) -> dict:
+        """The ONNX graph as stored: its inputs and outputs as ``(name, shape)`` pairs and its metadata keys."""
+        sess = self._session
+        return {
+            "inputs": [(i.name, i.shape) for i in sess.get_inputs()],
+            "outputs": [(o.name, o.shape) for o in sess.get_outputs()],
+            "metadata_keys": sorted(sess.get_modelmeta().custom_metadata_map),
+        }
+
     def window_unfamiliarity(self, x: np.ndarray) -> np.ndarray | None:
         """Unfamiliarity ``(B,)`` of network-input windows ``x (B, window, C)``; None without ``b2h.ood``."""
         return None if self.ood is None else self.ood.unfamiliarity(x)

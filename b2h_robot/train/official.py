@@ -23,6 +23,8 @@ built with exactly the official key layout and shapes, not on the released weigh
 
 from __future__ import annotations
 
+import math
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +33,7 @@ import torch
 from torch import nn
 
 from b2h_robot.formats.body2hands import ADAM_HAND_INDEX, ADAM_TRANSPOSE, N_ADAM_HAND_JOINTS
+from b2h_robot.formats.clip import FPS_RANGE, read_npz
 from b2h_robot.train.export import export_onnx
 from b2h_robot.train.nets import OFFICIAL_IMAGE_DIM, Generator, GeneratorConfig
 from b2h_robot.train.torch_io import load_weights_only
@@ -38,6 +41,30 @@ from b2h_robot.train.torch_io import load_weights_only
 OFFICIAL_IN_DIM = 36
 OFFICIAL_OUT_DIM = N_ADAM_HAND_JOINTS * 6  # 252
 PREPROCESS_KEYS = ("body_mean_X", "body_std_X", "body_mean_Y", "body_std_Y")
+#: how the official generator's training data is recorded in the imported model's ``b2h.training_data``
+OFFICIAL_SPLIT = ("the authors' training split of the Body2Hands release (the official checkpoint; "
+                  "not trained or re-split by b2h-robot)")
+
+
+def check_fps(fps: Any, what: str = "fps") -> float:
+    """``fps`` as the frame rate recorded in the model: a finite number in :data:`FPS_RANGE`, else a ValueError
+    naming ``what`` (``--fps``) and the value."""
+    lo, hi = FPS_RANGE
+    try:
+        value = float(fps)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} must be a frame rate of {lo:g} to {hi:g} fps, got {fps!r}") from None
+    if isinstance(fps, bool) or not math.isfinite(value) or not lo <= value <= hi:
+        raise ValueError(f"{what} must be a frame rate of {lo:g} to {hi:g} fps, got {fps!r}")
+    return value
+
+
+def official_training_data_record() -> dict[str, Any]:
+    """The dataset record (:class:`~b2h_robot.formats.datasets.DatasetInfo` + split) of the data the official
+    generator was trained on: the Body2Hands release, whose licence (CC BY-NC 4.0) travels with the model."""
+    from b2h_robot.formats.datasets.body2hands import INFO
+
+    return INFO.to_dict() | {"split": OFFICIAL_SPLIT}
 
 
 def _cross(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -106,6 +133,24 @@ def load_official_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
     return {k.removeprefix("module."): v for k, v in sd.items()}
 
 
+def check_finite_weights(sd: dict[str, torch.Tensor], where: str) -> None:
+    """Refuse a state_dict with a NaN or inf in any tensor (naming the first, in key order) or a negative
+    batch-norm ``running_var`` (the network's output would be NaN for every input)."""
+    for name, t in sd.items():
+        if not isinstance(t, torch.Tensor):
+            raise ValueError(f"{where}: state_dict entry {name!r} is a {type(t).__name__}, not a tensor")
+        if not (t.is_floating_point() or t.is_complex()):
+            continue
+        bad = ~torch.isfinite(t)
+        if bool(bad.any()):
+            n = int(bad.sum())
+            raise ValueError(f"{where}: tensor {name!r} {tuple(t.shape)} holds {n} non-finite value(s) (NaN or inf) of "
+                             f"{t.numel()}: a damaged checkpoint; nothing written")
+        if name.endswith("running_var") and bool((t < 0).any()):
+            raise ValueError(f"{where}: tensor {name!r} holds negative variances (min {float(t.min()):g}): "
+                             "a damaged checkpoint; nothing written")
+
+
 def config_from_state_dict(sd: dict[str, torch.Tensor], where: str) -> GeneratorConfig:
     if "encoder.1.weight" not in sd or "decoder.9.weight" not in sd:
         raise ValueError(f"{where}: not a Body2Hands generator state_dict (no 'encoder.1.weight'/'decoder.9.weight')")
@@ -125,14 +170,22 @@ def config_from_state_dict(sd: dict[str, torch.Tensor], where: str) -> Generator
 
 
 def load_preprocess(path: str | Path) -> dict[str, np.ndarray]:
+    """The four statistics of ``*_preprocess_core.npz`` (checked: keys, shapes, finite, std > 0); errors name the
+    file (:func:`~b2h_robot.formats.clip.read_npz`: a file that is not an .npz, or holds Python objects)."""
     path = Path(path)
+    if path.is_dir():
+        raise IsADirectoryError(f"preprocess file {path}: is a folder, expected the *_preprocess_core.npz file")
     if not path.is_file():
         raise FileNotFoundError(f"preprocess file {path} not found")
-    with np.load(path, allow_pickle=False) as z:
-        missing = [k for k in PREPROCESS_KEYS if k not in z.files]
-        if missing:
-            raise ValueError(f"{path}: missing {missing} (found {sorted(z.files)})")
-        stats = {k: np.asarray(z[k], dtype=np.float64) for k in PREPROCESS_KEYS}
+    z = read_npz(path, "Body2Hands preprocess .npz")
+    missing = [k for k in PREPROCESS_KEYS if k not in z]
+    if missing:
+        raise ValueError(f"{path}: missing {missing} (found {sorted(z)})")
+    stats = {}
+    for k in PREPROCESS_KEYS:
+        if z[k].dtype.kind not in "biuf":
+            raise ValueError(f"{path}: {k} holds {z[k].dtype} values, expected numbers")
+        stats[k] = np.asarray(z[k], dtype=np.float64)
     dims = (OFFICIAL_IN_DIM, OFFICIAL_IN_DIM, OFFICIAL_OUT_DIM, OFFICIAL_OUT_DIM)
     for k, n in zip(PREPROCESS_KEYS, dims, strict=True):
         _check_shape(k, stats[k], (1, n, 1), str(path))
@@ -147,6 +200,7 @@ def load_preprocess(path: str | Path) -> dict[str, np.ndarray]:
 def build_official_model(ckpt: str | Path, preprocess: str | Path) -> OfficialAdapter:
     sd = load_official_state_dict(ckpt)
     cfg = config_from_state_dict(sd, str(ckpt))
+    check_finite_weights(sd, str(ckpt))
     gen = Generator(cfg)
     result = gen.load_state_dict(sd, strict=False)
     if result.missing_keys or result.unexpected_keys:
@@ -154,26 +208,54 @@ def build_official_model(ckpt: str | Path, preprocess: str | Path) -> OfficialAd
             f"{ckpt}: state_dict does not match the Body2Hands generator: missing {result.missing_keys[:6]}, "
             f"unexpected {result.unexpected_keys[:6]}"
         )
-    return OfficialAdapter(gen, load_preprocess(preprocess)).eval()
+    model = OfficialAdapter(gen, load_preprocess(preprocess)).eval()
+    _check_finite_output(model, str(ckpt))
+    return model
+
+
+def _check_finite_output(model: OfficialAdapter, where: str) -> None:
+    """One window of arms at rest through the converted network must give finite hands (finite weights can still
+    overflow)."""
+    cfg = model.generator.config
+    rest = torch.tensor([1.0, 0.0, 0.0, 0.0, 1.0, 0.0]).repeat(1, 64, OFFICIAL_IN_DIM // 6)
+    image = torch.zeros(1, 64, cfg.image_dim) if cfg.image_dim else None
+    with torch.inference_mode():
+        y = model(rest, image)
+    if not bool(torch.isfinite(y).all()):
+        raise ValueError(f"{where}: the network gives non-finite hands (NaN or inf) for arms at rest: a damaged "
+                         "checkpoint; nothing written")
 
 
 def import_official(ckpt: str | Path, preprocess: str | Path, out: str | Path, *, fps: float = 30.0) -> Path:
-    """Convert the official checkpoint + statistics to ONNX at ``out``."""
+    """Convert the official checkpoint + statistics to ONNX at ``out``.
+
+    The model's ``b2h.training_data`` records the Body2Hands release (CC BY-NC 4.0, non-commercial) as its training
+    data, so that ``info``/``eval`` print its licence; the non-commercial notice is printed once here, as ``export``
+    does."""
+    from b2h_robot.formats.datasets import non_commercial_notice
+
+    fps = check_fps(fps)
     model = build_official_model(ckpt, preprocess)
     cfg = model.generator.config
-    return export_onnx(
+    training_data = {
+        "source": "official Body2Hands checkpoint (Ng et al., CVPR 2021), converted by b2h-robot import-official",
+        "checkpoint": Path(ckpt).name,
+        "preprocess": Path(preprocess).name,
+        "skeleton": "Adam 42 joints mapped to canonical 2 x 16 by b2h_robot.formats.body2hands.ADAM_HAND_INDEX",
+        "adam_transpose": ADAM_TRANSPOSE,
+        "datasets": [official_training_data_record()],
+    }
+    path = export_onnx(
         model,
         out,
         in_dim=OFFICIAL_IN_DIM,
         image_dim=cfg.image_dim,
         fps=fps,
         window_frames=64,
-        training_data={
-            "source": "official Body2Hands checkpoint (Ng et al., CVPR 2021), converted by b2h-robot import-official",
-            "checkpoint": Path(ckpt).name,
-            "preprocess": Path(preprocess).name,
-            "skeleton": "Adam 42 joints mapped to canonical 2 x 16 by b2h_robot.formats.body2hands.ADAM_HAND_INDEX",
-            "adam_transpose": ADAM_TRANSPOSE,
-        },
+        training_data=training_data,
         config=cfg.to_dict() | {"adapter": "OfficialAdapter"},
     )
+    notice = non_commercial_notice(training_data)
+    if notice:
+        print(f"{path}: {notice}", file=sys.stderr)
+    return path

@@ -4,8 +4,9 @@
 only way a checkpoint is read here.  What torch raises for a file that is not a checkpoint varies by the file and
 the torch version (a multi-paragraph ``UnpicklingError`` that advises ``weights_only=False``, i.e. running the
 file's code; ``RuntimeError: [enforce fail at inline_container.cc...]`` for another zip archive; a bare ``KeyError``
-or ``IndexError`` for a text file) and names no file: :func:`load_weights_only` turns every such failure into a
-ValueError ``FILE: not a PyTorch checkpoint (REASON)``.
+or ``IndexError`` for a text file; a bare ``OSError: [Errno 22] Invalid argument`` for some truncated archives) and
+names no file: :func:`load_weights_only` turns every such failure into a ValueError
+``FILE: not a PyTorch checkpoint (REASON)``.
 """
 
 from __future__ import annotations
@@ -43,11 +44,19 @@ def not_a_checkpoint_reason(path: Path, exc: BaseException) -> str:
             return f"a zip archive of {shown or 'nothing'} without torch.save's data.pkl, e.g. an .npz"
         return f"a damaged torch.save archive: {_torch_reason(exc)}"
     if head[0] == _PICKLE_PROTO:
+        if _truncated(exc):  # torch's legacy (pre-zip) format, cut short
+            return f"a damaged or truncated file: {_torch_reason(exc)}"
         return "a pickle, but not one torch.save wrote with tensors and plain containers only"
     if all(32 <= b < 127 or b in b"\t\n\r" for b in head):
         first = head.decode().strip().splitlines()
         return f"a text file, starting {first[0][:40]!r}" if first else "a text file"
     return f"neither a zip archive nor a pickle: it starts with {head[:4]!r}"
+
+
+def _truncated(exc: BaseException) -> bool:
+    """Whether torch's error says the file ended before its data did."""
+    text = str(exc).lower()
+    return isinstance(exc, EOFError) or any(w in text for w in ("unexpected eof", "truncated", "ran out of input"))
 
 
 def _torch_reason(exc: BaseException) -> str:
@@ -74,7 +83,18 @@ def load_weights_only(path: str | Path) -> Any:
             # torch warns about a pickle protocol it did not write before it fails on the pickle: the error says it
             warnings.filterwarnings("ignore", message="Detected pickle protocol", category=UserWarning)
             return torch.load(path, map_location="cpu", weights_only=True)
-    except (OSError, MemoryError):
+    except MemoryError:
         raise
+    except OSError as exc:
+        # torch's zip reader raises a bare OSError ("[Errno 22] Invalid argument", naming no file) on some truncated
+        # archives; an error in reading the file itself (permissions, I/O) is raised again as it is
+        try:
+            with open(path, "rb") as f:
+                f.read(1)
+        except OSError:
+            raise  # (the file's own error, which names it)
+        why = str(exc).strip() or type(exc).__name__
+        raise ValueError(f"{path}: not a PyTorch checkpoint (a damaged or truncated file: torch's reader failed with "
+                         f"{why!r}; the file has {path.stat().st_size} bytes)") from exc
     except Exception as exc:  # what torch raises depends on the bytes (UnpicklingError, RuntimeError, KeyError, ...)
         raise ValueError(f"{path}: not a PyTorch checkpoint ({not_a_checkpoint_reason(path, exc)})") from exc
