@@ -22,7 +22,8 @@ mujoco is installed, and writes to --out:
   demo_plot.png       arms, predicted finger flexion and robot joint commands over time
   metrics.json        the node's metrics (latency per stage, counters)
 
-Runs on virtual time (as fast as the CPU allows), well under a minute on a laptop.
+Runs on virtual time (as fast as the CPU allows), well under a minute on a laptop. --out must be a new or
+empty folder or a previous demo's output (its files are replaced); any other folder is refused before the run.
 """
 
 DEMO_STYLE_SEED = 7
@@ -30,6 +31,10 @@ DEMO_CLIP_SEED = 2024
 DEMO_STYLE_INDEX = 0
 DEMO_VIDEO = {"width": 1280, "height": 720, "fps": 24}
 DEMO_FRAME_AT = 0.39  # demo_frame.png: the video frame at this share of its length
+#: What the demo writes into --out (and the temporary files it writes them through).
+DEMO_OUTPUTS = ("input_arms.npz", "recording.npz", "recording.mcap", "demo.mp4", "demo_frame.png", "demo_plot.png",
+                "metrics.json")
+_DEMO_TEMPORARY = ("input_arms.npz.tmp.npz", "recording.npz.tmp.npz", "metrics.json.tmp")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -104,6 +109,58 @@ def plot_recording(rec_path, out_png, title: str = "b2h-robot demo") -> None:
     plt.close(fig)
 
 
+def _is_demo_output(out) -> bool:
+    """Whether the folder ``out`` was written by the demo: its input clip or its metrics carry the demo's marker."""
+    import json
+
+    from b2h_robot.formats.clip import load_clip
+
+    try:
+        if isinstance(load_clip(out / "input_arms.npz").meta.get("demo"), dict):
+            return True
+    except (OSError, ValueError):
+        pass
+    try:
+        m = json.loads((out / "metrics.json").read_text())
+        return isinstance(m, dict) and isinstance(m.get("demo"), dict)
+    except (OSError, ValueError):
+        return False
+
+
+def out_folder_problem(out_arg: str) -> str | None:
+    """Why ``--out`` cannot take the demo's files (checked before the run), or None.
+
+    Refused: an empty path (it would be the current folder), a demo output path that is a folder or not a
+    regular file, and a folder that holds files but is not a previous demo's output (its files would be
+    overwritten).  A previous demo's --out (``scripts/demo.sh`` writes demo_out/ again and again) is reused.
+    """
+    from pathlib import Path
+
+    if not out_arg.strip():
+        return f"--out {out_arg!r}: no folder named (it would write into the current folder); give the output " \
+               "folder (default: demo_out)"
+    out = Path(out_arg)
+    if not out.is_dir():
+        return None  # a new folder (output_folder refuses a file)
+    for name in DEMO_OUTPUTS + _DEMO_TEMPORARY:
+        f = out / name
+        if (f.exists() or f.is_symlink()) and not f.is_file():
+            kind = "a folder" if f.is_dir() else "not a regular file"
+            return f"--out {out}: {f} is {kind}; the demo writes the file {name} there (move it, or another --out)"
+    try:
+        held = sorted(q.name for q in out.iterdir())
+    except OSError as e:
+        return f"--out {out}: cannot list the folder ({e.strerror or e})"
+    if not held or _is_demo_output(out):
+        return None
+    clash = [n for n in DEMO_OUTPUTS if n in held]
+    shown = ", ".join(held[:5]) + (", ..." if len(held) > 5 else "")
+    would = f"; the demo would overwrite {', '.join(clash)}" if clash else ""
+    entries = f"{len(held)} entr{'y' if len(held) == 1 else 'ies'}"
+    return (f"--out {out}: the folder is not empty and is not a previous demo's output (it holds {entries}: "
+            f"{shown}{would}); give a new or empty folder, or a previous demo's --out")
+
+
 def run(args: argparse.Namespace) -> int:
     import json
     import os
@@ -132,6 +189,10 @@ def run(args: argparse.Namespace) -> int:
     lo, hi = RATE_RANGE_HZ
     if not lo <= args.rate <= hi:  # the bounds of [node] rate_hz (b2h-robot run)
         print(f"b2h-robot demo: --rate must be a number of Hz in [{lo:g}, {hi:g}], got {args.rate}", file=sys.stderr)
+        return 2
+    problem = out_folder_problem(args.out)
+    if problem is not None:
+        print(f"b2h-robot demo: {problem}", file=sys.stderr)
         return 2
     with output_folder(args.out, "--out") as out:  # a file there is refused; no empty folder is left if this fails
         setup_logging("warning", "text")

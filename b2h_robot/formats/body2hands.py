@@ -28,6 +28,7 @@ transpose off).
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -97,20 +98,95 @@ def hands_from_b2h(hands: np.ndarray, where: str = "full_hands2.npy") -> np.ndar
         raise ClipFormatError(f"{where}: {e}") from None
 
 
-def _load(path: Path) -> np.ndarray:
+def _load(path: Path, mmap_mode: str | None = None) -> np.ndarray:
     if not path.is_file():
         raise ClipFormatError(
             f"{path}: file not found (a Body2Hands take folder holds full_bodies2.npy and full_hands2.npy)"
         )
-    return load_npy(path)
+    return load_npy(path, mmap_mode=mmap_mode)
 
 
-def body2hands_dirs(p: Path) -> list[Path]:
-    """Body2Hands data folders at or under ``p`` (``p`` itself, ``<speaker>/train``, ``video_data/<speaker>/train``)."""
+def body2hands_candidates(p: Path) -> list[Path]:
+    """Every Body2Hands data folder at or under ``p`` (``p`` itself, ``<speaker>/train``,
+    ``video_data/<speaker>/train``): the folders holding a ``full_bodies2.npy``, usable or not."""
     if (p / "full_bodies2.npy").is_file():
         return [p]
     found = [*p.glob("*/train/full_bodies2.npy"), *p.glob("video_data/*/train/full_bodies2.npy")]
     return sorted(f.parent for f in found)
+
+
+def body2hands_problem(folder: Path) -> tuple[Path, str] | None:
+    """Why the Body2Hands take ``folder`` cannot be used, as ``(file, what is wrong)``; None when it can.
+
+    Reads only the two files' ``.npy`` headers (memory-mapped) and their first window, so it is cheap on
+    the whole release: a missing, empty, truncated or non-``.npy`` file, a wrong shape, no windows, or
+    window counts that differ between ``full_bodies2.npy`` and ``full_hands2.npy``.
+    """
+    arrays = []
+    for name in ("full_bodies2.npy", "full_hands2.npy"):
+        f = folder / name
+        try:
+            arrays.append(_load(f, mmap_mode="r"))
+        except ClipFormatError as e:
+            return f, _without_prefix(str(e), f)
+    bodies, hands = arrays
+    for f, arr in zip(("full_bodies2.npy", "full_hands2.npy"), arrays, strict=True):
+        if arr.ndim == 3 and arr.shape[0] == 0:
+            return folder / f, f"no windows (shape {arr.shape})"
+    if bodies.shape[:2] != hands.shape[:2]:
+        return folder, f"full_bodies2.npy has windows {bodies.shape[:2]} but full_hands2.npy has {hands.shape[:2]}"
+    for f, arr, check in (("full_bodies2.npy", bodies, arms_from_b2h), ("full_hands2.npy", hands, hands_from_b2h)):
+        try:
+            check(np.asarray(arr[:1]), str(folder / f))  # the reader's checks (shape, values), on one window
+        except ClipFormatError as e:
+            return folder / f, _without_prefix(str(e), folder / f)
+    return None
+
+
+def _without_prefix(msg: str, path: Path) -> str:
+    head = f"{path}: "
+    return msg[len(head):] if msg.startswith(head) else msg
+
+
+_REPORTED: set[tuple[str, str]] = set()  # skipped takes already named on stderr (once per process)
+
+
+def body2hands_takes(p: Path) -> tuple[list[Path], list[tuple[Path, str]]]:
+    """The usable Body2Hands data folders at or under ``p`` and the skipped ones as ``(file, reason)``."""
+    good, bad = [], []
+    for d in body2hands_candidates(p):
+        problem = body2hands_problem(d)
+        if problem is None:
+            good.append(d)
+        else:
+            bad.append(problem)
+    return good, bad
+
+
+def body2hands_dirs(p: Path) -> list[Path]:
+    """The Body2Hands data folders at or under ``p`` (``p`` itself, ``<speaker>/train``,
+    ``video_data/<speaker>/train``) that can be read.
+
+    A bad take (an empty, truncated or wrong-shaped ``.npy``, see :func:`body2hands_problem`) beside usable
+    ones is left out and named once on stderr (``skipped FILE: reason``), as the other dataset readers skip
+    bad takes.  When no take is usable all of them are returned, so that reading them names the file
+    (the dataset scan, :func:`b2h_robot.formats.datasets.body2hands.scan`, refuses such a root up front).
+    """
+    good, bad = body2hands_takes(p)
+    if not good:
+        return body2hands_candidates(p)
+    for f, why in bad:  # named where the takes are read (train, eval), once however often they are listed
+        if (str(f), why) not in _REPORTED:
+            _REPORTED.add((str(f), why))
+            print(f"skipped {f}: {why}", file=sys.stderr, flush=True)
+    return good
+
+
+def refuse_without_usable_take(p: Path, good: list[Path], bad: list[tuple[Path, str]]) -> None:
+    """ClipFormatError naming the first bad take when there are takes at ``p`` but none is usable."""
+    if bad and not good:
+        f, why = bad[0]
+        raise ClipFormatError(f"{p}: no usable Body2Hands take ({len(bad)} skipped; first: {f}: {why})")
 
 
 def read_body2hands_dir(path: str | Path) -> tuple[np.ndarray, np.ndarray]:

@@ -168,6 +168,27 @@ def detect_dataset(path: str | Path) -> Dataset | None:
     return None
 
 
+def mmap_needs_a_root(path: str | Path) -> str:
+    """Why ``train --mmap`` cannot read ``path`` (a clip file or a folder of clips, no dataset root), in one line.
+
+    ``--mmap`` reads dataset roots only (:func:`detect_dataset`); plain clips go through the in-memory loader.
+    """
+    from b2h_robot.formats.reader import SUPPORTED_SUFFIXES
+
+    p = Path(path)
+    kinds = ("BEAT2, ZeroEGGS, GENEA, AMASS or a Body2Hands video_data/ folder, see docs/training.md")
+    if p.is_dir():
+        try:
+            n = sum(1 for f in p.rglob("*") if f.suffix.lower() in SUPPORTED_SUFFIXES and f.is_file())
+        except OSError:
+            n = 0
+        what = (f"a folder of {n} clip file(s) ({', '.join(SUPPORTED_SUFFIXES)}), not a dataset root" if n
+                else "a folder in none of these layouts (and holds no clip files)")
+    else:
+        what = "a clip file, not a dataset root"
+    return f"{p}: --mmap needs a dataset root ({kinds}); this is {what}: train on it without --mmap"
+
+
 __all__ = [
     "PARTS",
     "Dataset",
@@ -177,6 +198,7 @@ __all__ = [
     "detect_dataset",
     "layout_names",
     "licence_lines",
+    "mmap_needs_a_root",
     "non_commercial_notice",
     "read_csv_rows",
 ]

@@ -47,9 +47,29 @@ def _subject_dirs(p: Path) -> list[tuple[str, Path]]:
     return out
 
 
+def _is_shape_file(f: Path) -> bool:
+    """An AMASS body-shape file (``shape.npz``, ``*_stagei.npz``): part of the layout, not a take."""
+    return f.suffix == ".npz" and (f.name == "shape.npz" or f.stem.endswith("_stagei"))
+
+
+def _holds_shape_files_only(d: Path) -> bool:
+    files = list(d.glob("*.npz"))
+    return any(_is_shape_file(f) for f in files) and not any(_is_take(f) for f in files)
+
+
+def _shape_only_dirs(p: Path) -> list[Path]:
+    """Subject folders at ``p`` (as a subset or a folder of subsets) holding AMASS shape files and no take."""
+    direct = sorted(d for d in p.iterdir() if d.is_dir() and _holds_shape_files_only(d))
+    if direct:
+        return direct
+    return [d for s in sorted(d for d in p.iterdir() if d.is_dir()) for d in sorted(s.iterdir())
+            if d.is_dir() and _holds_shape_files_only(d)]
+
+
 def find_root(p: Path) -> Path | None:
+    """``p`` when it holds AMASS subjects, those with only shape files included (refused by :func:`scan`)."""
     try:
-        return p if _subject_dirs(p) else None
+        return p if _subject_dirs(p) or _shape_only_dirs(p) else None
     except OSError:
         return None
 
@@ -70,6 +90,14 @@ def scan(root: Path) -> Dataset:
             name = f"{subset}/{sdir.name}/{f.stem}"
             takes.append(Take(path=f, name=name, speaker=speaker, session=name, part=None, meta={"subset": subset}))
     if not takes:
-        raise ClipFormatError(f"{root}: no AMASS takes (*_poses.npz / *_stageii.npz) under <Subset>/<subject>/")
+        what = f"{root}: no AMASS takes (*_poses.npz / *_stageii.npz) under <Subset>/<subject>/"
+        shapes = _shape_only_dirs(root)
+        if shapes:
+            names = sorted({"shape.npz" if f.name == "shape.npz" else "*_stagei.npz"
+                            for d in shapes for f in d.glob("*.npz") if _is_shape_file(f)})
+            example = next(f for f in sorted(shapes[0].glob("*.npz")) if _is_shape_file(f))
+            what += (f": only {' and '.join(names)} files, which hold body shapes, not motion "
+                     f"({len(shapes)} subject folder(s), e.g. {example}); the takes are the subsets' motion files")
+        raise ClipFormatError(what)
     return Dataset(info=INFO, root=root, takes=takes, split_source="held-out subjects (AMASS has no hand split)",
                    reader=_read)

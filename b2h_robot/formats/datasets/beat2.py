@@ -83,6 +83,7 @@ def scan(root: Path) -> Dataset:
         )
     takes = []
     unlisted = []
+    additional = []
     for f in files:
         m = _NAME.match(f.stem)
         if m is None:
@@ -95,7 +96,9 @@ def scan(root: Path) -> Dataset:
                 unlisted.append(f.name)
                 continue
             if kind not in _TYPES:
-                if kind != "additional":
+                if kind == "additional":
+                    additional.append(f.name)
+                else:
                     skipped.append((str(f), f"{split_path}: unknown type {kind!r} (expected train, val, test)"))
                 continue
             part = _TYPES[kind]
@@ -111,4 +114,25 @@ def scan(root: Path) -> Dataset:
         if missing:
             notes.append(f"{split_path}: {len(missing)} listed take(s) have no file in {MOTION_DIR}/, "
                          f"e.g. {missing[0]}.npz")
+    if parts is not None and not any(t.part == "train" for t in takes):
+        why = _no_train_takes(split_path, len(files), takes, additional, unlisted, skipped)
+        if not takes:
+            raise ClipFormatError(why)
+        notes.append(why)
     return Dataset(info=INFO, root=root, takes=takes, split_source=source, reader=_read, notes=notes, skipped=skipped)
+
+
+def _no_train_takes(split_path: Path, n_files: int, takes: list[Take], additional: list[str], unlisted: list[str],
+                    skipped: list[tuple[str, str]]) -> str:
+    """Why the official split of a BEAT2 folder leaves no training take, counting the takes by what they are."""
+    adds = "of type 'additional', which are not used for training or test (only train, val and test are)"
+    if additional and len(additional) == n_files:
+        return f"{split_path}: all {n_files} takes in {MOTION_DIR}/ are {adds}, so no take is left to train on"
+    counts = [f"{sum(t.part == p for t in takes)} {p}" for p in ("val", "test") if any(t.part == p for t in takes)]
+    if additional:
+        counts.append(f"{len(additional)} {adds}")
+    if unlisted:
+        counts.append(f"{len(unlisted)} not listed")
+    if skipped:
+        counts.append(f"{len(skipped)} skipped (e.g. {skipped[0][0]}: {skipped[0][1]})")
+    return f"{split_path}: no take of type 'train' among the {n_files} takes in {MOTION_DIR}/: {'; '.join(counts)}"

@@ -2,13 +2,17 @@
 
 One take per speaker folder (its 64-frame windows one after another, read by
 :mod:`b2h_robot.formats.body2hands`); the release has no split file, so speakers are held out.
+A speaker folder whose ``.npy`` files are empty, truncated, of the wrong shape or of different window
+counts is skipped and named (:attr:`Dataset.skipped`; ``skipped FILE: reason`` on stderr when the takes
+are listed for reading, :func:`~b2h_robot.formats.body2hands.body2hands_dirs`), as the other readers skip
+a bad take; only a folder with no usable take at all is refused.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from b2h_robot.formats.body2hands import body2hands_dirs
+from b2h_robot.formats.body2hands import body2hands_candidates, body2hands_takes, refuse_without_usable_take
 from b2h_robot.formats.clip import Clip
 from b2h_robot.formats.datasets import Dataset, DatasetInfo, Take
 
@@ -24,7 +28,7 @@ INFO = DatasetInfo(
 
 
 def find_root(p: Path) -> Path | None:
-    return p if body2hands_dirs(p) else None
+    return p if body2hands_candidates(p) else None  # bad takes too: a release of bad takes is named as one
 
 
 def _read(take: Take) -> Clip:
@@ -34,9 +38,12 @@ def _read(take: Take) -> Clip:
 
 
 def scan(root: Path) -> Dataset:
+    good, bad = body2hands_takes(root)
+    refuse_without_usable_take(root, good, bad)  # the skipped ones are named when the takes are read
     takes = []
-    for d in body2hands_dirs(root):
+    for d in good:
         speaker = d.parent.name if d.name in ("train", "test", "val") else d.name
         takes.append(Take(path=d, name=str(d.relative_to(root)) if d != root else d.name, speaker=speaker,
                           session=speaker))
-    return Dataset(info=INFO, root=root, takes=takes, split_source="held-out speakers (no split file)", reader=_read)
+    return Dataset(info=INFO, root=root, takes=takes, split_source="held-out speakers (no split file)", reader=_read,
+                   skipped=[(str(f), why) for f, why in bad])
