@@ -275,7 +275,7 @@ def test_split_keeps_clips_whole_and_holds_out_speakers():
     assert not (names[0] & names[1]) and not (names[0] & names[2]) and not (names[1] & names[2])
     assert sum(map(len, names)) == 12
     assert s.groups("test") == ["s2"] and "s2" not in s.groups("train") + s.groups("val")
-    with pytest.raises(ValueError, match="test_groups.*nobody"):
+    with pytest.raises(ValueError, match="--test-speakers.*nobody"):
         split_clips(clips, test_groups=["nobody"])
 
 

@@ -10,6 +10,7 @@ both sides.
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -74,8 +75,24 @@ def _group_of(clip: Clip, name: str) -> str:
 
 
 def collect_clips(paths: Iterable[str | Path], *, require_hands: bool = True) -> list[NamedClip]:
-    """Read every clip under ``paths`` (files or folders); errors name the file."""
+    """Read every clip under ``paths`` (files or folders); errors name the file.
+
+    A file (or Body2Hands folder) reached twice, through a path given twice or overlapping paths (a folder and
+    a file or folder in it), is read once, and one note line on stderr says which were dropped: the same clip
+    twice could otherwise fall on both sides of a split."""
+    paths = list(paths)
     out: list[NamedClip] = []
+    seen: set[Path] = set()
+    repeated: list[str] = []
+
+    def first_time(p: Path) -> bool:
+        key = p.resolve()
+        if key in seen:
+            repeated.append(str(p))
+            return False
+        seen.add(key)
+        return True
+
     for raw in paths:
         p = Path(raw)
         if not p.exists():
@@ -83,7 +100,7 @@ def collect_clips(paths: Iterable[str | Path], *, require_hands: bool = True) ->
         if p.is_dir():
             b2h = body2hands_dirs(p)
             if b2h:
-                out += _read_body2hands(b2h)
+                out += _read_body2hands([d for d in b2h if first_time(d)])
                 continue
             files = sorted(f for f in p.rglob("*") if f.is_file() and f.suffix.lower() in _MOTION_SUFFIXES)
             if not files:
@@ -91,7 +108,7 @@ def collect_clips(paths: Iterable[str | Path], *, require_hands: bool = True) ->
         else:
             files = [p]
         for f in files:
-            if f.name.endswith(".tmp.npz"):
+            if f.name.endswith(".tmp.npz") or not first_time(f):
                 continue
             clips = _read_file(f)
             for i, c in enumerate(clips):
@@ -99,6 +116,10 @@ def collect_clips(paths: Iterable[str | Path], *, require_hands: bool = True) ->
                 if require_hands and c.hands is None:
                     raise ClipFormatError(f"{name}: clip has no 'hands' (needed for training and evaluation)")
                 out.append(NamedClip(name=name, group=_group_of(c, name), clip=c))
+    if repeated:
+        shown = ", ".join(repeated[:3]) + (f" and {len(repeated) - 3} more" if len(repeated) > 3 else "")
+        print(f"note: {len(repeated)} motion file(s) named more than once (the same path twice, or a folder and "
+              f"a path inside it) read once; dropped the duplicates: {shown}", file=sys.stderr, flush=True)
     if not out:
         raise ClipFormatError(f"no clips found under {[str(p) for p in paths]}")
     return out
@@ -106,6 +127,9 @@ def collect_clips(paths: Iterable[str | Path], *, require_hands: bool = True) ->
 
 def resample_clip(clip: Clip, fps: float) -> Clip:
     """The clip at ``fps`` (slerp between neighbouring frames); returned unchanged when already there."""
+    if not (np.isfinite(fps) and fps > 0):
+        raise ValueError(f"cannot resample {clip.n_frames} frames at {clip.fps:g} fps to {fps!r} fps: expected a "
+                         "positive, finite frame rate")
     if abs(clip.fps - fps) < 1e-6:
         return clip
     n = max(int(round(clip.duration_s * fps)), 1)
@@ -208,23 +232,28 @@ def split_clips(
     validation clip is ever trained on.  A clip never falls on both sides.
     """
     if not 0.0 <= val_fraction < 1.0:
-        raise ValueError(f"val_fraction must be in [0, 1), got {val_fraction}")
+        raise ValueError(f"--val-fraction {val_fraction}: expected a share from 0 to below 1")
     known = {c.group for c in clips}
-    for what, groups in (("test_groups", test_groups), ("val_groups", val_groups)):
+    for what, groups in (("--test-speakers", test_groups), ("--val-speakers", val_groups)):
         missing = sorted(set(groups) - known)
         if missing:
-            raise ValueError(f"{what} {missing} not found; the data has groups {sorted(known)}")
+            raise ValueError(f"{what} {missing} not found; the data has the speakers {sorted(known)}")
     both = sorted(set(test_groups) & set(val_groups))
     if both:
-        raise ValueError(f"groups {both} are in both test_groups and val_groups; a speaker is one or the other")
+        raise ValueError(f"--test-speakers and --val-speakers both name {both}; a speaker is held out for testing or "
+                         "for validation, not both")
     test = [c for c in clips if c.group in set(test_groups)]
     if val_groups:
         val = [c for c in clips if c.group in set(val_groups)]
         train = [c for c in clips if c.group not in set(test_groups) | set(val_groups)]
         if not train:
-            raise ValueError("the split left no training clips: every group is a test or validation group")
+            raise ValueError(f"no speaker is left to train on: --test-speakers and --val-speakers name every speaker "
+                             f"in the data ({sorted(known)}); leave at least one out of both")
         return Split(train=train, val=val, test=test)
     rest = [c for c in clips if c.group not in set(test_groups)]
+    if not rest:
+        raise ValueError(f"no speaker is left to train on: --test-speakers names every speaker in the data "
+                         f"({sorted(known)}); leave at least one out")
     rng = np.random.default_rng(seed)
     order = rng.permutation(len(rest))
     total = sum(rest[i].clip.n_frames for i in order)
@@ -237,7 +266,8 @@ def split_clips(
         else:
             train.append(c)
     if not train:
-        raise ValueError("the split left no training clips; give more data or a smaller val_fraction")
+        raise ValueError(f"the split left no training clips: --val-fraction {val_fraction:g} of {len(rest)} clips took "
+                         "them all; give more data or a smaller --val-fraction")
     return Split(train=train, val=val, test=test)
 
 

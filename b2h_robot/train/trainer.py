@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import copy
 import json
+import math
 import sys
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -44,6 +45,12 @@ from b2h_robot.train.torch_io import load_weights_only
 
 CHECKPOINT_FORMAT = "b2h-train-checkpoint-v1"
 OOD_MAX_WINDOWS = 20000  # the OOD statistics use at most this many windows of each split (seeded subset)
+
+
+class TrainingDiverged(FloatingPointError):
+    """A training or validation loss that is not finite (NaN or infinite): the run stops there, without writing the
+    epoch's checkpoints, so ``last.pt`` stays the last finite epoch.  Not a user-input error: the command reports it
+    as a failure while running (exit status 1)."""
 
 
 @dataclass
@@ -112,6 +119,12 @@ class TrainConfig:
             if not tempo_factor_ok(v):
                 raise ValueError(f"tempo={self.tempo!r}: expected factors from 0.25 to 4 other than 1 "
                                  "(1 is the clip itself)")
+        for name, low, strict in (("lr", 0.0, True), ("adv_weight", 0.0, False), ("fps", 0.0, True)):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and (v > low if strict else v >= low)):
+                raise ValueError(f"{name}={v!r}: expected a finite number {'>' if strict else '>='} {low:g}")
+        if not (isinstance(self.batch_size, int) and self.batch_size >= 1):
+            raise ValueError(f"batch_size={self.batch_size!r}: expected an integer >= 1")
         if self.recon_loss not in ("l1", "l2"):
             raise ValueError(f"recon_loss={self.recon_loss!r}: expected 'l1' or 'l2'")
         for name in ("vel_weight", "speed_weight", "stream_delta_weight", "input_offset_std"):
@@ -231,7 +244,7 @@ class Trainer:
         train += [played_at(c, f, cfg.fps) for f in cfg.tempo for c in train]
         x, y, _ = make_windows(train, cfg.window, cfg.hop, cfg.arm_input)
         self.stats = standardisation(x, y)
-        teacher = load_teachers(cfg.teacher, cfg.arm_input, x.shape[-1]) if cfg.teacher else None
+        teacher = load_teachers(cfg.teacher, cfg.arm_input, x.shape[-1], cfg.fps) if cfg.teacher else None
         if teacher is not None:
             y = teacher_outputs(teacher, x)
         self.train_x, self.train_y = self._standardise(x, y)
@@ -452,10 +465,15 @@ class Trainer:
             if adversarial:
                 logs.update(self.discriminator_step(x, y))
             logs.update(self.generator_step(x, y, adversarial, short))
+            bad = {k: v for k, v in logs.items() if not math.isfinite(v)}
+            if bad:
+                raise TrainingDiverged(self._diverged(epoch, f"step {step + 1}: the training loss", bad))
             for k, v in logs.items():
                 sums[k] = sums.get(k, 0.0) + v
             count += 1
         val = self.validate()
+        if val is not None and not math.isfinite(val):
+            raise TrainingDiverged(self._diverged(epoch, "the validation loss", {"val_l1": val}))
         dt = time.perf_counter() - t0
         self.train_seconds += dt
         self.epoch = epoch
@@ -478,6 +496,16 @@ class Trainer:
         )
         return rec
 
+    def _diverged(self, epoch: int, what: str, bad: dict[str, float]) -> str:
+        """The message of :class:`TrainingDiverged`: where, which terms, and what the run folder still holds."""
+        terms = ", ".join(f"{k}={v}" for k, v in bad.items())
+        if self.epoch > 0:
+            kept = f"{self.out / 'last.pt'} still holds epoch {self.epoch}, the last finite one"
+        else:
+            kept = "no epoch finished, so no checkpoint was written"
+        return (f"epoch {epoch}, {what} is not finite ({terms}); training stopped: {kept} (a lower learning rate or "
+                "adversarial weight may help)")
+
     def fit(self) -> dict[str, Any]:
         start = time.perf_counter()
         start_train_s = self.train_seconds
@@ -486,12 +514,18 @@ class Trainer:
             if self.cfg.time_budget_s is not None and time.perf_counter() - start >= self.cfg.time_budget_s:
                 _log(f"time budget of {self.cfg.time_budget_s:.0f} s reached after epoch {self.epoch}; stopping")
                 break
-        return {
+        summary: dict[str, Any] = {
             "epochs": self.epoch,
-            "best_val_l1": self.best_val,
+            "best_val_l1": self.best_val if math.isfinite(self.best_val) else None,  # strict JSON: null, never Infinity
             "train_seconds": self.train_seconds,
             "this_run_seconds": self.train_seconds - start_train_s,
         }
+        if summary["best_val_l1"] is None:
+            summary["best_val_l1_note"] = (
+                "nothing was validated: the split has no validation windows (no validation clip, e.g. "
+                "--val-fraction 0 or too few clips), so best.pt is the last epoch"
+            )
+        return summary
 
     # -- checkpoints ------------------------------------------------------------------------------
 
@@ -528,14 +562,10 @@ class Trainer:
 
     def resume(self, path: str | Path) -> None:
         ck = load_checkpoint(path)
-        if ck["config"]["generator"] != self.cfg.generator.to_dict():
-            raise ValueError(f"{path}: generator config {ck['config']['generator']} != {self.cfg.generator.to_dict()}")
+        check_resumable(ck, self.cfg, path)
         self.gen.load_state_dict(ck["generator"])
         self.disc.load_state_dict(ck["discriminator"])
         if self.ema is not None:
-            if "generator_ema" not in ck:
-                raise ValueError(f"{path}: no weight average (generator_ema) to resume; it was trained without "
-                                 "--ema-decay, so resume it without it")
             self.ema.load_state_dict(ck["generator_ema"])
         self.g_opt.load_state_dict(ck["g_optimizer"])
         self.d_opt.load_state_dict(ck["d_optimizer"])
@@ -562,14 +592,7 @@ class Trainer:
         training time, so exported metadata says where the weights came from.
         """
         ck = load_checkpoint(path)
-        # dropout has no weights: a fine-tuning run may train with another rate; everything else must match
-        theirs = {k: v for k, v in ck["config"]["generator"].items() if k != "dropout"}
-        ours = {k: v for k, v in self.cfg.generator.to_dict().items() if k != "dropout"}
-        if theirs != ours:
-            raise ValueError(
-                f"--init {path}: generator config {ck['config']['generator']} != this run's "
-                f"{self.cfg.generator.to_dict()} (pass the same --size/--upsample; only --dropout may differ)"
-            )
+        check_init_compatible(ck, self.cfg, path)
         self.gen.load_state_dict(exported_weights(ck))
         self.disc.load_state_dict(ck["discriminator"])
         if self.ema is not None:
@@ -592,6 +615,67 @@ class Trainer:
             f"training split (max |change| {shift}); val L1 at init {val0}"
         )
         return info
+
+
+#: The ``b2h-robot train`` option that sets each field of a generator config (messages suggest it).
+_GENERATOR_OPTIONS = {"size": "--size", "upsample": "--upsample", "dropout": "--dropout"}
+
+
+def _checkpoint_generator(ck: dict[str, Any]) -> GeneratorConfig:
+    return GeneratorConfig.from_dict(ck["config"]["generator"])  # an old config gets the defaults it was trained with
+
+
+def generator_difference(ck: dict[str, Any], cfg: TrainConfig, ignore: tuple[str, ...] = ()) -> tuple[str, str]:
+    """How checkpoint ``ck``'s network differs from the one ``cfg`` builds: ``(differences, hint)`` -- e.g.
+    ``("size 64 (this run 16)", "pass --size 64")`` -- both empty when they match (``ignore``: fields left out)."""
+    theirs, ours = _checkpoint_generator(ck).to_dict(), cfg.generator.to_dict()
+    their_arm = ck["config"].get("arm_input", arm_input_mod.LEGACY)
+    diffs, hint = [], []
+    for k in theirs:
+        if k in ignore or theirs[k] == ours.get(k):
+            continue
+        if k == "in_dim" and their_arm != cfg.arm_input:
+            diffs.append(f"arm input {their_arm!r} (this run {cfg.arm_input!r})")
+            hint.append(f"--arm-input {their_arm}")
+            continue
+        diffs.append(f"{k} {theirs[k]!r} (this run {ours.get(k)!r})")
+        if k in _GENERATOR_OPTIONS:
+            v = theirs[k]
+            hint.append(f"{_GENERATOR_OPTIONS[k]} {v:g}" if isinstance(v, float) else f"{_GENERATOR_OPTIONS[k]} {v}")
+    return ", ".join(diffs), ("pass " + " ".join(hint) if hint else "")
+
+
+def check_resumable(ck: dict[str, Any], cfg: TrainConfig, path: str | Path) -> None:
+    """A ValueError naming what keeps run config ``cfg`` from resuming checkpoint ``ck`` (read from ``path``)."""
+    diffs, hint = generator_difference(ck, cfg)
+    if diffs:
+        raise ValueError(f"--resume {path}: generator config differs from this run's: {diffs}; "
+                         f"{hint or 'resume with the options of the run that wrote it'}")
+    if cfg.ema_decay > 0 and "generator_ema" not in ck:
+        raise ValueError(f"--resume {path}: no weight average (generator_ema) to resume; it was trained without "
+                         "--ema-decay, so resume it without it")
+
+
+def check_init_compatible(ck: dict[str, Any], cfg: TrainConfig, path: str | Path) -> None:
+    """A ValueError naming what keeps run config ``cfg`` from starting from checkpoint ``ck``'s weights (``--init``;
+    dropout has no weights: a fine-tuning run may train with another rate, everything else must match)."""
+    diffs, hint = generator_difference(ck, cfg, ignore=("dropout",))
+    if diffs:
+        raise ValueError(f"--init {path}: generator config differs from this run's: {diffs}; "
+                         f"{hint + ' ' if hint else ''}(only --dropout may differ)")
+
+
+def check_teacher(tcfg: TrainConfig, path: str | Path, arm_input: str, in_dim: int, fps: float | None) -> None:
+    """A ValueError when teacher config ``tcfg`` (checkpoint ``path``) cannot teach a run reading ``arm_input``,
+    ``in_dim`` input channels at ``fps`` frames per second (None: not checked)."""
+    if tcfg.arm_input != arm_input:
+        raise ValueError(f"--teacher {path}: it reads arm input {tcfg.arm_input!r}, this run {arm_input!r}")
+    if in_dim != tcfg.generator.in_dim:
+        raise ValueError(f"--teacher {path}: it takes {tcfg.generator.in_dim} input channels, the data has {in_dim}")
+    if fps is not None and abs(tcfg.fps - fps) > 1e-6:
+        raise ValueError(f"--teacher {path}: it was trained at {tcfg.fps:g} fps, this run at --fps {fps:g}; its "
+                         "outputs are motion at its own rate, so give a teacher trained at this rate or train at "
+                         f"--fps {tcfg.fps:g}")
 
 
 def mirrored(nc: NamedClip) -> NamedClip:
@@ -637,18 +721,15 @@ class TeacherEnsemble(torch.nn.Module):
         return torch.stack([m(x) for m in self.members]).mean(dim=0)  # one member: its output (a mean of one)
 
 
-def load_teachers(paths: tuple[str, ...] | list[str], arm_input: str, in_dim: int) -> TeacherEnsemble:
+def load_teachers(paths: tuple[str, ...] | list[str], arm_input: str, in_dim: int,
+                  fps: float | None = None) -> TeacherEnsemble:
     """The teacher checkpoints' networks (eval mode: no dropout, BatchNorm with its running statistics) as one
-    ensemble, each checked to read the same arm input representation (``arm_input``) and ``in_dim`` input
-    channels as this run."""
+    ensemble, each checked (:func:`check_teacher`) to read the same arm input representation (``arm_input``),
+    ``in_dim`` input channels and, unless ``fps`` is None, frame rate as this run."""
     members = []
     for path in paths:
         teacher, tcfg = model_from_checkpoint(load_checkpoint(path))
-        if tcfg.arm_input != arm_input:
-            raise ValueError(f"--teacher {path}: it reads arm input {tcfg.arm_input!r}, this run {arm_input!r}")
-        if in_dim != tcfg.generator.in_dim:
-            n_in = tcfg.generator.in_dim
-            raise ValueError(f"--teacher {path}: it takes {n_in} input channels, the data has {in_dim}")
+        check_teacher(tcfg, path, arm_input, in_dim, fps)
         members.append(teacher)
     return TeacherEnsemble(members).eval()
 

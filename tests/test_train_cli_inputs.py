@@ -1,0 +1,320 @@
+"""`b2h-robot train`'s inputs: options checked (named as typed) before any data is read, run folders never
+silently replaced, the same clip never read twice, a diverged run reported as a failure, strict JSON out."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch", reason="training needs the train extra (torch)")
+pytest.importorskip("onnx")
+
+from b2h_robot.cli.main import main  # noqa: E402
+from b2h_robot.evaluate.dataset import collect_clips, resample_clip  # noqa: E402
+from b2h_robot.train.trainer import Trainer, TrainingDiverged, load_checkpoint  # noqa: E402
+
+TINY = ["--epochs", "1", "--max-steps-per-epoch", "2", "--size", "16", "--threads", "1", "--batch-size", "4"]
+RUN_FILES = ("last.pt", "best.pt", "train_log.jsonl")
+
+
+@pytest.fixture(scope="module")
+def corp(tmp_path_factory):
+    """Three speakers of 12 s each (speaker_00..02), made by the synth command."""
+    root = tmp_path_factory.mktemp("corpus") / "corp"
+    assert main(["synth", "--speakers", "3", "--minutes", "0.2", "--out", str(root)]) == 0
+    return root
+
+
+def _train(capsys, *argv):
+    capsys.readouterr()
+    rc = main(["train", *map(str, argv)])
+    got = capsys.readouterr()
+    return rc, got.out, got.err
+
+
+def _strict_json(text: str) -> dict:
+    def refuse(name):
+        raise AssertionError(f"not strict JSON: {name}")
+
+    return json.loads(text.strip().splitlines()[-1], parse_constant=refuse)
+
+
+def _snapshot(folder):
+    return {n: ((folder / n).read_bytes(), (folder / n).stat().st_mtime_ns) for n in RUN_FILES}
+
+
+def _refused_up_front(rc, err, *words, out=None):
+    """Exit 2, the standard one-line message with ``words``, no data read, no --out folder left behind."""
+    assert rc == 2, err
+    line = next((x for x in err.splitlines() if x.startswith("b2h-robot train: ")), None)
+    assert line is not None, err
+    for w in words:
+        assert w in line, (w, line)
+    assert "Traceback" not in err
+    assert "data: " not in err, "the data was read before the option was checked"
+    if out is not None:
+        assert not out.exists(), f"{out} was left behind"
+    return line
+
+
+# -- 1. an existing run folder -------------------------------------------------------------------------------------
+
+
+def test_rerun_into_a_run_folder_is_refused_and_leaves_it_untouched(corp, tmp_path, capsys):
+    out = tmp_path / "r"
+    rc, stdout, err = _train(capsys, "--data", corp, "--out", out, *TINY)
+    assert rc == 0, err
+    before = _snapshot(out)
+    rc, _, err = _train(capsys, "--data", corp, "--out", out, *TINY)
+    line = _refused_up_front(rc, err, f"--out {out} holds a run", "last.pt", "pass --resume")
+    assert "another --out" in line
+    assert _snapshot(out) == before  # checkpoints and log exactly as they were
+    # --resume continues it: one more epoch appended to the same log
+    rc, _, err = _train(capsys, "--data", corp, "--out", out, *TINY[2:], "--epochs", "2", "--resume")
+    assert rc == 0, err
+    log = [json.loads(x) for x in (out / "train_log.jsonl").read_text().splitlines()]
+    assert [r["epoch"] for r in log] == [1, 2]
+    # a folder holding only a log is a run too
+    lone = tmp_path / "lone"
+    lone.mkdir()
+    (lone / "train_log.jsonl").write_text("{}\n")
+    rc, _, err = _train(capsys, "--data", corp, "--out", lone, *TINY)
+    _refused_up_front(rc, err, "holds a run (train_log.jsonl)")
+    assert (lone / "train_log.jsonl").read_text() == "{}\n"
+
+
+# -- 2. the same data twice ----------------------------------------------------------------------------------------
+
+
+def test_repeated_and_overlapping_data_paths_are_read_once(corp, tmp_path, capsys):
+    out = tmp_path / "r"
+    rc, _, err = _train(capsys, "--data", corp, corp, corp / "speaker_00", corp / "speaker_01" / "clip_000.npz",
+                        "--out", out, *TINY)  # fmt: skip
+    assert rc == 0, err
+    assert "note: --data names the same data more than once" in err
+    assert f"{corp} (given twice)" in err and f"{corp / 'speaker_00'} (inside {corp})" in err
+    assert "data: 3 clips" in err
+    ck = load_checkpoint(out / "last.pt")
+    assert ck["data"]["train"]["clips"] + ck["data"]["val"]["clips"] == 3
+    assert not set(ck["data"]["train"]["groups"]) & set(ck["data"]["val"]["groups"])
+
+
+def test_collect_clips_reads_a_file_reached_twice_once(corp, capsys):
+    clip = corp / "speaker_01" / "clip_000.npz"
+    got = collect_clips([corp, clip, corp / "speaker_01"])
+    assert len(got) == 3 and len({c.name for c in got}) == 3
+    err = capsys.readouterr().err
+    assert "note: 2 motion file(s) named more than once" in err and str(clip) in err
+
+
+# -- 3. output paths checked first ---------------------------------------------------------------------------------
+
+
+def test_export_and_out_are_checked_before_the_data(corp, tmp_path, capsys):
+    afile = tmp_path / "afile.txt"
+    afile.write_text("keep me")
+    folder = tmp_path / "folder"
+    folder.mkdir()
+    out = tmp_path / "new" / "run"
+    rc, _, err = _train(capsys, "--data", corp, "--out", out, *TINY, "--export", folder)
+    _refused_up_front(rc, err, "--export", str(folder), "is a folder", out=tmp_path / "new")
+    rc, _, err = _train(capsys, "--data", corp, "--out", out, *TINY, "--export", afile / "m.onnx")
+    _refused_up_front(rc, err, "--export", str(afile), "a file", out=tmp_path / "new")
+    rc, _, err = _train(capsys, "--data", corp, "--out", out, *TINY, "--export", out / "best.pt")
+    _refused_up_front(rc, err, "--export", "best.pt", out=tmp_path / "new")
+    rc, _, err = _train(capsys, "--data", corp, "--out", afile, *TINY)
+    _refused_up_front(rc, err, f"--out {afile}: is a file, expected a folder")
+    rc, _, err = _train(capsys, "--data", corp, "--out", afile / "r", *TINY)
+    _refused_up_front(rc, err, "--out", str(afile), "a file")
+    assert afile.read_text() == "keep me"
+    rc, _, err = _train(capsys, "--data", corp, "--out", out, *TINY, "--resume")
+    _refused_up_front(rc, err, f"--resume: {out / 'last.pt'} does not exist", out=tmp_path / "new")
+
+
+def test_a_failed_run_removes_only_the_empty_folders_it_made(corp, tmp_path, capsys):
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    np.savez(bad / "c.npz", arms=np.zeros((10, 5, 3)))  # read after the options: the run fails on it
+    out = tmp_path / "made" / "run"
+    rc, _, err = _train(capsys, "--data", bad, "--out", out, *TINY, "--export", tmp_path / "e" / "m.onnx")
+    assert rc == 2 and "c.npz" in err
+    assert not (tmp_path / "made").exists() and not (tmp_path / "e").exists()
+    kept = tmp_path / "kept"  # a folder that was there before stays
+    kept.mkdir()
+    rc, _, err = _train(capsys, "--data", bad, "--out", kept, *TINY)
+    assert rc == 2 and kept.is_dir()
+
+
+# -- 4. non-finite losses ------------------------------------------------------------------------------------------
+
+
+def test_a_diverging_run_fails_and_keeps_the_last_finite_epoch(corp, tmp_path, capsys, monkeypatch):
+    step = Trainer.generator_step
+
+    def nan_from_epoch_2(self, *a, **kw):
+        logs = step(self, *a, **kw)
+        if self.epoch >= 1:  # one epoch done: the second one diverges
+            logs["l1"] = float("nan")
+        return logs
+
+    monkeypatch.setattr(Trainer, "generator_step", nan_from_epoch_2)
+    out = tmp_path / "r"
+    rc, stdout, err = _train(capsys, "--data", corp, "--out", out, *TINY[2:], "--epochs", "3")
+    assert rc == 1, err  # a failure while running, not a wrong input
+    line = err.strip().splitlines()[-1]
+    assert line.startswith("b2h-robot train: epoch 2, step 1: the training loss is not finite (l1=nan)")
+    assert "still holds epoch 1" in line
+    assert stdout.strip() == ""  # no success summary
+    assert int(load_checkpoint(out / "last.pt")["epoch"]) == 1
+    assert len((out / "train_log.jsonl").read_text().splitlines()) == 1
+
+
+def test_a_non_finite_validation_loss_stops_the_run(corp, tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(Trainer, "validate", lambda self: float("inf"))
+    out = tmp_path / "r"
+    rc, _, err = _train(capsys, "--data", corp, "--out", out, *TINY)
+    assert rc == 1
+    assert "epoch 1, the validation loss is not finite (val_l1=inf)" in err
+    assert "no checkpoint was written" in err
+    assert not out.exists()  # nothing finished: the empty folder it made is gone
+
+
+def test_diverged_is_not_a_user_input_error():
+    from b2h_robot.cli.main import _user_error
+
+    assert _user_error(TrainingDiverged("x")) is None  # never reported as a wrong option (exit 2)
+
+
+def test_nothing_validated_prints_null_and_says_why(corp, tmp_path, capsys):
+    rc, stdout, err = _train(capsys, "--data", corp, "--out", tmp_path / "r", *TINY, "--val-fraction", "0")
+    assert rc == 0, err
+    summary = _strict_json(stdout)
+    assert summary["best_val_l1"] is None and "no validation" in summary["best_val_l1_note"]
+    assert "note: best_val_l1 is null" in err
+
+
+# -- 5. option ranges ----------------------------------------------------------------------------------------------
+
+BAD_OPTIONS = [
+    (["--epochs", "0"], "--epochs 0: expected an integer >= 1"),
+    (["--batch-size", "0"], "--batch-size 0: expected an integer >= 1"),
+    (["--batch-size", "1", "--adv-every", "1"], "--batch-size 1: expected at least 2 with adversarial epochs"),
+    (["--size", "0"], "--size 0: expected an integer >= 1"),
+    (["--dropout", "1"], "--dropout 1: expected a rate from 0 to below 1"),
+    (["--dropout", "-0.1"], "--dropout -0.1"),
+    (["--lr", "0"], "--lr 0: expected a finite number > 0"),
+    (["--lr", "nan"], "--lr nan"),
+    (["--fps", "0"], "--fps 0: expected a frame rate from 1 to 1000"),
+    (["--fps", "-30"], "--fps -30: expected a frame rate"),
+    (["--fps", "inf"], "--fps inf"),
+    (["--seed", "-1"], "--seed -1: expected an integer from 0"),
+    (["--max-steps-per-epoch", "0"], "--max-steps-per-epoch 0: expected an integer >= 1"),
+    (["--time-budget-min", "0"], "--time-budget-min 0: expected a finite number of minutes > 0"),
+    (["--time-budget-min", "nan"], "--time-budget-min nan"),
+    (["--threads", "0"], "--threads 0: expected an integer from 1"),
+    (["--threads", str((os.cpu_count() or 1) + 1)], f"--threads {(os.cpu_count() or 1) + 1}: expected an integer"),
+    (["--adv-every", "-1"], "--adv-every -1: expected an integer >= 0"),
+    (["--adv-weight", "nan"], "--adv-weight nan: expected a finite number >= 0"),
+    (["--adv-weight", "-1"], "--adv-weight -1"),
+    (["--vel-weight", "inf"], "--vel-weight inf"),
+    (["--speed-weight", "nan"], "--speed-weight nan"),
+    (["--input-offset", "-1"], "--input-offset -1"),
+    (["--val-fraction", "1"], "--val-fraction 1: expected a share from 0 to below 1"),
+    (["--val-fraction", "nan"], "--val-fraction nan"),
+    (["--ema-decay", "1"], "--ema-decay 1: expected a number from 0"),
+    (["--ema-decay", "nan"], "--ema-decay nan"),
+    (["--backend", "gloo"], "--backend gloo is only used with --distributed"),
+    (["--test-speakers", "speaker_00", "--val-speakers", "speaker_00"],
+     "--test-speakers and --val-speakers both name ['speaker_00']"),
+]
+
+
+@pytest.mark.parametrize(("extra", "words"), BAD_OPTIONS, ids=[" ".join(e) for e, _ in BAD_OPTIONS])
+def test_out_of_range_options_are_refused_naming_the_option(corp, tmp_path, capsys, extra, words):
+    out = tmp_path / "r"
+    rc, _, err = _train(capsys, "--data", corp, "--out", out, *TINY, *extra)
+    _refused_up_front(rc, err, words, out=out)
+
+
+def test_resample_refuses_a_rate_that_is_not_positive(corp):
+    clip = collect_clips([corp / "speaker_00"])[0].clip
+    for bad in (0.0, -30.0, float("nan")):
+        with pytest.raises(ValueError, match="positive, finite frame rate"):
+            resample_clip(clip, bad)
+
+
+# -- 6. and 7. messages in the user's words, through the standard line ----------------------------------------------
+
+
+@pytest.mark.parametrize(("extra", "words"), [
+    (["--val-speakers", "nobody"], "--val-speakers ['nobody'] not found"),
+    (["--test-speakers", "nobody"], "--test-speakers ['nobody'] not found"),
+    (["--test-speakers", "speaker_00", "speaker_01", "speaker_02"], "no speaker is left to train on: --test-speakers "
+                                                                    "names every speaker"),
+    (["--test-speakers", "speaker_00", "speaker_01", "--val-speakers", "speaker_02"], "no speaker is left to train on"),
+])  # fmt: skip
+def test_split_messages_name_the_options(corp, tmp_path, capsys, extra, words):
+    rc, _, err = _train(capsys, "--data", corp, "--out", tmp_path / "r", *TINY, *extra)
+    assert rc == 2
+    line = next(x for x in err.splitlines() if x.startswith("b2h-robot train: "))
+    assert words in line
+    for internal in ("val_groups", "test_groups", "val_fraction", "give more data"):
+        assert internal not in line
+    assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize(("extra", "words"), [
+    (["--teacher-window", "32"], "--teacher-window 32 needs --teacher"),
+    (["--teacher-window", "30", "--teacher", "T"], "--teacher-window 30: expected 0 (off) or a multiple of 4"),
+    (["--teacher-tail", "4"], "--teacher-tail 4 needs --teacher-window"),
+    (["--resume", "--init", "T"], "--resume and --init exclude each other"),
+    (["--mmap", "--mirror"], "--mirror and --tempo need the in-memory loader"),
+    (["--init", "missing.pt"], "--init: no such file or folder"),
+])  # fmt: skip
+def test_conflicts_go_through_the_standard_line(corp, tmp_path, capsys, extra, words):
+    extra = [str(tmp_path / "t.pt") if a == "T" else a for a in extra]
+    (tmp_path / "t.pt").write_bytes(b"")
+    out = tmp_path / "r"
+    rc, _, err = _train(capsys, "--data", corp, "--out", out, *TINY, *extra)
+    _refused_up_front(rc, err, words, out=out)
+
+
+# -- 8. and 9. checkpoints that do not fit this run ----------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def run16(corp, tmp_path_factory):
+    """A finished one-epoch run of a --size 16 network at 30 fps."""
+    out = tmp_path_factory.mktemp("runs") / "r16"
+    assert main(["train", "--data", str(corp), "--out", str(out), *TINY]) == 0
+    return out
+
+
+def test_resume_with_another_size_names_the_differing_fields(corp, run16, capsys):
+    before = _snapshot(run16)
+    rc, _, err = _train(capsys, "--data", corp, "--out", run16, *TINY[:4], "--size", "32", "--upsample", "transposed",
+                        "--threads", "1", "--resume")  # fmt: skip
+    line = _refused_up_front(rc, err, "--resume", "size 16 (this run 32)", "upsample 'linear' (this run 'transposed')",
+                             "pass --size 16 --upsample linear")  # fmt: skip
+    assert "in_dim" not in line and "{" not in line  # no config dicts
+    assert _snapshot(run16) == before
+
+
+def test_init_with_another_size_names_the_field(corp, run16, tmp_path, capsys):
+    out = tmp_path / "ft"
+    rc, _, err = _train(capsys, "--data", corp, "--out", out, *TINY[:4], "--size", "32", "--threads", "1",
+                        "--init", run16 / "last.pt")  # fmt: skip
+    line = _refused_up_front(rc, err, "--init", "generator config", "size 16 (this run 32)", "pass --size 16", out=out)
+    assert "{" not in line
+
+
+def test_a_teacher_at_another_frame_rate_is_refused(corp, run16, tmp_path, capsys):
+    out = tmp_path / "student"
+    rc, _, err = _train(capsys, "--data", corp, "--out", out, *TINY, "--fps", "60", "--teacher", run16 / "best.pt")
+    _refused_up_front(rc, err, "--teacher", "trained at 30 fps", "--fps 60", out=out)
+    # the same teacher at its own rate teaches
+    rc, _, err = _train(capsys, "--data", corp, "--out", out, *TINY, "--teacher", run16 / "best.pt")
+    assert rc == 0, err
