@@ -107,6 +107,12 @@ def test_train_skips_a_bad_body2hands_take_and_names_it(tmp_path, capsys, mmap):
     assert "Traceback" not in err and (out / "last.pt").is_file()
     if mmap:
         assert not any("bad" in d.name for d in (out / "mmap_cache").iterdir())
+    # the run's record of its data lists the skipped take too, not only stderr
+    import json
+
+    (rec,) = json.loads((out / "split.json").read_text())["datasets"]
+    reason = "an empty file, not an .npy array file"
+    assert rec["skipped"] == [{"file": str(bad / "full_bodies2.npy"), "reason": reason}]
 
 
 @pytest.mark.parametrize("mmap", [False, True])
@@ -206,3 +212,12 @@ def test_mmap_message_for_clips_names_the_dataset_kinds(tmp_path, gesture_clip):
     assert "a clip file, not a dataset root" in mmap_needs_a_root(tmp_path / "corp" / "s1" / "a.npz")
     (tmp_path / "nothing").mkdir()
     assert "holds no clip files" in mmap_needs_a_root(tmp_path / "nothing")
+
+
+def test_train_mmap_on_a_folder_of_clips_says_mmap_needs_a_dataset_root(tmp_path, gesture_clip, capsys):
+    pytest.importorskip("torch")
+    (tmp_path / "corp" / "s1").mkdir(parents=True)
+    shutil.copy(gesture_clip, tmp_path / "corp" / "s1" / "a.npz")
+    assert main(["train", "--mmap", "--data", str(tmp_path / "corp"), "--out", str(tmp_path / "r"), *TINY]) == 2
+    err = capsys.readouterr().err
+    assert "--mmap needs a dataset root" in err and "train on it without --mmap" in err and "Traceback" not in err

@@ -103,7 +103,7 @@ def test_train_cli_mmap(tmp_path, capsys):
 
 
 def test_errors_name_the_file(tmp_path):
-    with pytest.raises(ClipFormatError, match="no Body2Hands folder"):
+    with pytest.raises(ClipFormatError, match="--mmap needs a dataset root .* holds no clip files"):
         Body2HandsMmap.open([tmp_path])
     root = _release(tmp_path / "r", windows=(4,))
     bad = root / "spk0" / "train" / "full_hands2.npy"

@@ -219,15 +219,17 @@ def read_dataset_split(
     return Split(train=out["train"], val=out["val"], test=out["test"], sources=[rec])
 
 
-def body2hands_record(root: str | Path, split: Split) -> dict[str, Any]:
-    """The record of a Body2Hands release split the way it always was (by ``split_clips``)."""
+def body2hands_record(root: str | Path, split: Split, skipped: Sequence[tuple[str, str]] = ()) -> dict[str, Any]:
+    """The record of a Body2Hands release split the way it always was (by ``split_clips``); ``skipped``: the
+    takes left out as ``(file, reason)``."""
     from b2h_robot.formats.datasets.body2hands import INFO
 
     rec: dict[str, Any] = dict(INFO.to_dict())
     rec["root"] = str(root)
     rec["split"] = "Body2Hands speaker folders split by split_clips (val_fraction of the folders; --test-speakers)"
     rec["parts"] = {p: {"speakers": split.groups(p), "takes": [c.name for c in getattr(split, p)]} for p in PARTS}
-    rec["skipped"], rec["resampled"], rec["notes"] = [], [], []
+    rec["skipped"] = [{"file": str(f), "reason": why} for f, why in skipped]
+    rec["resampled"], rec["notes"] = [], []
     return rec
 
 
@@ -275,7 +277,8 @@ def split_from_datasets(
         groups = {c.group for c in clips}
         s = split_clips(clips, val_fraction=val_fraction, test_groups=[t for t in test_speakers if t in groups],
                         seed=seed)
-        s.sources = [body2hands_record(", ".join(str(ds.root) for ds in b2h), s)]
+        s.sources = [body2hands_record(", ".join(str(ds.root) for ds in b2h), s,
+                                       [x for ds in b2h for x in ds.skipped])]
         splits.append(s)
     for ds in datasets:
         if ds.info.key == "body2hands":

@@ -32,8 +32,9 @@ from b2h_robot.evaluate.dataset import (
     hands_to_6d,
     split_clips,
 )
-from b2h_robot.formats.body2hands import arms_from_b2h, body2hands_dirs, hands_from_b2h
+from b2h_robot.formats.body2hands import arms_from_b2h, body2hands_dirs, body2hands_takes, hands_from_b2h
 from b2h_robot.formats.clip import ClipFormatError
+from b2h_robot.formats.datasets import mmap_needs_a_root
 from b2h_robot.skeleton import arm_input as arm_input_mod
 
 __all__ = ["Body2HandsMmap", "DatasetMmap", "SpeakerArrays", "MmapWindows", "TakeWindows", "mmap_trainer_class",
@@ -187,14 +188,16 @@ class Body2HandsMmap:
         ranks of a distributed run, while rank 0 builds it).
         """
         folders: list[Path] = []
+        skipped: list[tuple[str, str]] = []
         for raw in paths:
             p = Path(raw)
             if not p.exists():
                 raise FileNotFoundError(f"{p}: no such file or folder")
-            found = body2hands_dirs(p if p.is_dir() else p.parent)
-            if not found:
-                raise ClipFormatError(f"{p}: no Body2Hands folder (full_bodies2.npy + full_hands2.npy) at or under it")
-            folders += found
+            found, bad = body2hands_takes(p if p.is_dir() else p.parent)
+            if not found and not bad:  # no Body2Hands layout at all: a folder of clips, or a clip
+                raise ClipFormatError(mmap_needs_a_root(p))
+            folders += body2hands_dirs(p if p.is_dir() else p.parent)
+            skipped += [(str(f), why) for f, why in bad] if found else []
         speakers = []
         for d in folders:
             speaker = d.parent.name if d.name in ("train", "test", "val") else d.name
@@ -211,7 +214,7 @@ class Body2HandsMmap:
         split = split_clips(named, val_fraction=val_fraction, test_groups=list(test_groups), seed=seed)
         from b2h_robot.train.data_sources import body2hands_record
 
-        split.sources = [body2hands_record(", ".join(str(p) for p in paths), split)]
+        split.sources = [body2hands_record(", ".join(str(p) for p in paths), split, skipped)]
         corpus = cls(speakers=speakers, split=split)
         corpus.stats = corpus.compute_stats()
         return corpus
