@@ -197,7 +197,9 @@ def run_ablations(
         summary["wall_s"] = round(time.perf_counter() - t0, 1)
         (run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
         trained[row] = summary
-        log(f"{row}: trained in {summary['wall_s']:.0f} s, best val L1 {summary['best_val_l1']:.4f}")
+        best = summary["best_val_l1"]
+        log(f"{row}: trained in {summary['wall_s']:.0f} s, best val L1 "
+            f"{'none (nothing validated)' if best is None else format(best, '.4f')}")
 
     results: list = []
     for nc in split.test:  # one evaluation per clip: the image row needs that clip's features
