@@ -13,8 +13,9 @@ import pytest
 from b2h_robot.cli.main import main
 from b2h_robot.evaluate.dataset import collect_clips
 from b2h_robot.formats.bvh import read_bvh
-from b2h_robot.formats.clip import FPS_RANGE, Clip, ClipFormatError, load_clip, read_text_file, save_clip
+from b2h_robot.formats.clip import FPS_RANGE, Clip, ClipFormatError, load_clip, save_clip
 from b2h_robot.formats.datasets import read_csv_rows
+from b2h_robot.formats.files import read_text_file
 from b2h_robot.formats.joint_maps import load_joint_map
 from b2h_robot.formats.reader import read_motion
 from b2h_robot.formats.smplx import read_smpl_npz

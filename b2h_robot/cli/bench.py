@@ -35,28 +35,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
-def open_generator(spec: str | Path | None, option: str = "--model", **kw):
-    """The :class:`~b2h_robot.model.HandGenerator` a user names with ``option`` (a path, a shipped model's name;
-    None: the shipped default), as ``bench`` and ``info`` open it: a folder, a missing file, a file onnxruntime
-    cannot load ("not a loadable ONNX model") and an ONNX model that is not a b2h-robot generator are each one
-    error naming the file."""
-    from b2h_robot.model import SHIPPED_MODELS, HandGenerator, model_path
-
-    path = model_path(spec)
-    if path.is_dir():
-        raise IsADirectoryError(f"{option} {path}: a folder, expected an ONNX model file")
-    if not path.is_file():
-        names = ", ".join(SHIPPED_MODELS)
-        raise FileNotFoundError(f"{option} {spec}: no such file (a path, or a shipped model: {names})")
-    try:
-        return HandGenerator(path, **kw)
-    except ValueError as e:
-        text = str(e)
-        if "\n" not in text.strip():
-            raise
-        raise ValueError(" ".join(text.split())) from None  # (onnxruntime's messages can span lines)
-
-
 def check_variants_dir(folder: Path) -> Path:
     """``--variants-dir``: a folder (made if need be) that files can be written in; else a ValueError naming it."""
     from b2h_robot.common.paths import check_output_path
@@ -130,6 +108,7 @@ def run(args: argparse.Namespace) -> int:
     from b2h_robot.model import HandGenerator
     from b2h_robot.model import metadata as md
     from b2h_robot.model.cost import flops_per_window, macs_per_window
+    from b2h_robot.model.generator import open_generator
 
     if args.runs < 1:
         raise ValueError(f"--runs must be >= 1, got {args.runs}")

@@ -27,11 +27,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def describe_model(path, option: str = "--model") -> dict:
     """Inputs, outputs, metadata keys, training datasets and licences of one b2h-robot generator.
 
-    The model is opened as ``bench`` opens it (:func:`b2h_robot.cli.bench.open_generator`): a folder, a file that
+    The model is opened as ``bench`` opens it (:func:`b2h_robot.model.generator.open_generator`): a folder, a file that
     is not a loadable ONNX model and an ONNX model that is not a b2h-robot generator are one error naming it."""
-    from b2h_robot.cli.bench import open_generator
     from b2h_robot.formats.datasets import licence_lines, non_commercial_notice
     from b2h_robot.model import metadata as md
+    from b2h_robot.model.generator import open_generator
 
     gen = open_generator(path, option)
     training = gen.metadata.get(md.KEY_TRAINING_DATA) or {}

@@ -19,7 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from b2h_robot.formats.clip import FPS_RANGE, ClipFormatError, not_utf8_text
+from b2h_robot.formats.clip import FPS_RANGE, ClipFormatError
+from b2h_robot.formats.files import not_utf8_text
 from b2h_robot.skeleton.rotations import axis_rotation
 
 ROTATION_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from b2h_robot.formats.files import NPY_MAGIC, ZIP_MAGIC, ClipFormatError, head_bytes, what_it_is_instead
 from b2h_robot.skeleton.joints import N_ARM, N_HAND
 
 CLIP_FORMAT_VERSION = 1
@@ -25,12 +26,6 @@ CLIP_FORMAT_VERSION = 1
 #: of 1e-300 s, an ``fps`` of 1e300), refused naming the file, the field and the value.
 FPS_RANGE = (1.0, 1000.0)
 
-_ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")  # a zip's first local header, or an empty zip's end record
-_NPY_MAGIC = b"\x93NUMPY"
-
-
-class ClipFormatError(ValueError):
-    """A clip (or another motion file) is malformed; the message names the file and the key/line."""
 
 
 @dataclass
@@ -147,82 +142,6 @@ def _finite_float32(a: np.ndarray, key: str, where: str) -> np.ndarray:
     return f
 
 
-def _not_a(path: Path, head: bytes, archive: str) -> str:
-    """Why the file starting with ``head`` is not ``archive`` (``"an .npy array file"``), in words: what it is
-    instead (text, UTF-16, a pickle, ...), never numpy's advice to unpickle it."""
-    if not head:
-        return f"{path}: an empty file, not {archive}"
-    if head.startswith(_NPY_MAGIC):
-        return f"{path}: a single .npy array, not {archive}"
-    if head.startswith(_ZIP_MAGIC):
-        return f"{path}: a zip archive (an .npz?), not {archive}"
-    if head[:1] == b"\x80":  # the opcode every pickle of protocol 2 or later starts with
-        return f"{path}: a Python pickle, not {archive}; pickles are never loaded"
-    kind = not_utf8_text(head)
-    if kind is None:
-        try:
-            head.decode("utf-8")
-            kind = "a text file"
-        except UnicodeDecodeError as e:
-            kind = "a binary file" if e.start < len(head) - 4 else "a text file"  # (a character cut by the 512 bytes)
-    return f"{path}: not {archive}; it is {kind}"
-
-
-def _head(path: Path, n: int = 512) -> bytes:
-    try:
-        with open(path, "rb") as f:
-            return f.read(n)
-    except FileNotFoundError:
-        raise ClipFormatError(f"{path}: file not found") from None
-    except IsADirectoryError:
-        raise ClipFormatError(f"{path}: a folder, not a file") from None
-    except OSError as e:
-        raise ClipFormatError(f"{path}: cannot read ({e})") from None
-
-
-_BOMS = (
-    (b"\xff\xfe\x00\x00", "UTF-32"), (b"\x00\x00\xfe\xff", "UTF-32"), (b"\xff\xfe", "UTF-16"), (b"\xfe\xff", "UTF-16"),
-)  # fmt: skip
-
-
-def not_utf8_text(raw: bytes) -> str | None:
-    """What ``raw`` is when it is plainly not ASCII / UTF-8 text (a UTF-16 or UTF-32 file, a binary file), in
-    words (``"a UTF-16 text file (byte-order mark FF FE)"``); None when it may be text (bytes that do not decode are
-    left to the caller: a BVH's comments may be Latin-1)."""
-    for bom, enc in _BOMS:
-        if raw.startswith(bom):
-            return f"a {enc} text file (byte-order mark {bom.hex(' ').upper()})"
-    nul = raw.find(b"\x00")
-    if nul < 0:
-        return None
-    head = raw[:4096]
-    even, odd = head[0::2].count(0) / max(1, len(head[0::2])), head[1::2].count(0) / max(1, len(head[1::2]))
-    if len(head) >= 8 and max(even, odd) >= 0.7 and min(even, odd) <= 0.1:  # ASCII text as UTF-16 LE or BE
-        return "a UTF-16 text file (every other byte NUL, no byte-order mark)"
-    return f"a binary file (a NUL byte at offset {nul})"
-
-
-def read_text_file(path: str | Path, what: str) -> str:
-    """The text of a small UTF-8 file (a UTF-8 byte-order mark allowed), ``what`` (``"a joint map"``) in messages;
-    ClipFormatError naming the file when it is missing, unreadable, UTF-16, binary or not UTF-8."""
-    path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise ClipFormatError(f"{path}: file not found") from None
-    except OSError as e:
-        raise ClipFormatError(f"{path}: cannot read ({e})") from None
-    not_text = not_utf8_text(raw)
-    if not_text:
-        raise ClipFormatError(f"{path}: {not_text}, not {what} (UTF-8 text; save it as UTF-8)")
-    try:
-        return raw.decode("utf-8-sig")
-    except UnicodeDecodeError as e:
-        raise ClipFormatError(
-            f"{path}: not UTF-8 text (byte 0x{raw[e.start]:02x} at offset {e.start}), so not {what}; save it as UTF-8"
-        ) from None
-
-
 NPZ_ARCHIVE = "an .npz archive (a zip of .npy arrays)"
 
 
@@ -233,9 +152,9 @@ def read_npz(path: Path, what: str = ".npz") -> dict[str, np.ndarray]:
     The file's first bytes are checked before numpy sees it: numpy takes anything that is neither a zip nor an
     ``.npy`` for a pickle and says so, inviting an unsafe load of what may be a text file."""
     path = Path(path)
-    head = _head(path)
-    if not head.startswith(_ZIP_MAGIC):
-        raise ClipFormatError(_not_a(path, head, NPZ_ARCHIVE))
+    head = head_bytes(path)
+    if not head.startswith(ZIP_MAGIC):
+        raise ClipFormatError(what_it_is_instead(path, head, NPZ_ARCHIVE))
     try:
         with np.load(path, allow_pickle=False) as z:
             out = {}
@@ -259,9 +178,9 @@ def read_npz(path: Path, what: str = ".npz") -> dict[str, np.ndarray]:
 def load_npy(path: Path, what: str = ".npy array", *, mmap_mode: str | None = None) -> np.ndarray:
     """One ``.npy`` array (no pickles); ClipFormatError naming the file if it is missing or not an ``.npy``."""
     path = Path(path)
-    head = _head(path)
-    if not head.startswith(_NPY_MAGIC):
-        raise ClipFormatError(_not_a(path, head, "an .npy array file"))
+    head = head_bytes(path)
+    if not head.startswith(NPY_MAGIC):
+        raise ClipFormatError(what_it_is_instead(path, head, "an .npy array file"))
     try:
         return np.load(path, mmap_mode=mmap_mode, allow_pickle=False)
     except (OSError, ValueError, EOFError) as e:

@@ -33,7 +33,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from b2h_robot.formats.clip import ClipFormatError, read_text_file
+from b2h_robot.formats.clip import ClipFormatError
+from b2h_robot.formats.files import read_text_file
 from b2h_robot.skeleton.joints import FINGER_JOINTS, HANDS
 
 ARM_BONES = ("collar", "shoulder", "elbow", "wrist")

@@ -73,6 +73,26 @@ def _finite(x: np.ndarray, name: str, what: str = "input") -> None:
         raise ValueError(f"{name}: {bad} non-finite value(s) (NaN or inf) in {what} of shape {x.shape}")
 
 
+def open_generator(spec: str | Path | None, option: str = "--model", **kw):
+    """The :class:`~b2h_robot.model.HandGenerator` a user names with ``option`` (a path, a shipped model's name;
+    None: the shipped default), as ``bench`` and ``info`` open it: a folder, a missing file, a file onnxruntime
+    cannot load ("not a loadable ONNX model") and an ONNX model that is not a b2h-robot generator are each one
+    error naming the file."""
+    path = model_path(spec)
+    if path.is_dir():
+        raise IsADirectoryError(f"{option} {path}: a folder, expected an ONNX model file")
+    if not path.is_file():
+        names = ", ".join(SHIPPED_MODELS)
+        raise FileNotFoundError(f"{option} {spec}: no such file (a path, or a shipped model: {names})")
+    try:
+        return HandGenerator(path, **kw)
+    except ValueError as e:
+        text = str(e)
+        if "\n" not in text.strip():
+            raise
+        raise ValueError(" ".join(text.split())) from None  # (onnxruntime's messages can span lines)
+
+
 class HandGenerator:
     """Body2Hands generator on onnxruntime.
 

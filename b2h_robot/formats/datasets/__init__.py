@@ -22,7 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from b2h_robot.formats.clip import Clip, ClipFormatError, read_text_file
+from b2h_robot.formats.clip import Clip, ClipFormatError
+from b2h_robot.formats.files import read_text_file
 
 PARTS = ("train", "val", "test")
 
