@@ -62,6 +62,12 @@ def test_rerun_into_a_previous_demo_output_works(tmp_path, capsys):
     assert second["frames_out"] == first["frames_out"] and (out / "notes.txt").read_text() == "mine"
     (out / "metrics.json").unlink()  # a run that stopped after the input clip is still the demo's folder
     assert main(["demo", "--out", str(out), *QUICK]) == 0
+    # a rerun without the simulation does not leave the last run's video beside its own outputs
+    (out / "demo.mp4").write_bytes(b"an older run's video")
+    (out / "demo_frame.png").write_bytes(b"an older run's frame")
+    assert main(["demo", "--out", str(out), *QUICK]) == 0
+    assert not (out / "demo.mp4").exists() and not (out / "demo_frame.png").exists()
+    assert (out / "notes.txt").read_text() == "mine"
 
 
 def test_an_empty_existing_folder_is_used(tmp_path):

@@ -86,6 +86,30 @@ def test_rerun_into_a_run_folder_is_refused_and_leaves_it_untouched(corp, tmp_pa
     assert (lone / "train_log.jsonl").read_text() == "{}\n"
 
 
+def test_the_distributed_entry_makes_the_same_checks(corp, tmp_path, capsys):
+    """``python -m b2h_robot.train.distributed`` (what torchrun runs) refuses what ``b2h-robot train`` refuses, before
+    any process group or data: an existing run folder, an option out of range, a missing --resume checkpoint."""
+    from b2h_robot.train.distributed import main as ddp_main
+
+    out = tmp_path / "r"
+    rc, _, err = _train(capsys, "--data", corp, "--out", out, *TINY)
+    assert rc == 0, err
+    before = _snapshot(out)
+    prog = "python -m b2h_robot.train.distributed: "
+    for argv, words in (([*TINY], f"--out {out} holds a run"),
+                        ([*TINY[:1], "0", *TINY[2:]], "--epochs 0: expected"),
+                        ([*TINY, "--resume"], None)):  # fmt: skip
+        target = out if words else tmp_path / "fresh"
+        capsys.readouterr()
+        rc = ddp_main(["--data", str(corp), "--out", str(target), *argv])
+        err = capsys.readouterr().err
+        assert rc == 2 and err.startswith(prog) and "Traceback" not in err, err
+        assert words is None or words in err, err
+        assert "data: " not in err
+    assert _snapshot(out) == before
+    assert not (tmp_path / "fresh").exists()  # the refused --resume left no folder behind
+
+
 # -- 2. the same data twice ----------------------------------------------------------------------------------------
 
 

@@ -195,6 +195,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"b2h-robot demo: {problem}", file=sys.stderr)
         return 2
     with output_folder(args.out, "--out") as out:  # a file there is refused; no empty folder is left if this fails
+        for name in DEMO_OUTPUTS:  # a previous demo's files go first: a run without the video (--no-sim, no
+            (out / name).unlink(missing_ok=True)  # mujoco) must not leave the last run's video beside its outputs
         setup_logging("warning", "text")
         cfg = load_config(None)  # the default stream settings (lookahead, blending, stall handling)
         clip = demo_clip(args.seconds)

@@ -4,13 +4,17 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
-import os
 import sys
-from pathlib import Path
 from typing import Any
 
 from b2h_robot.train import args as train_args
+from b2h_robot.train.run_checks import (
+    CreatedFolders,
+    check_checkpoints,
+    check_options,
+    prepare_outputs,
+    unique_data_paths,
+)
 
 NAME = "train"
 HELP = "train the Body2Hands generator (needs the train extra)"
@@ -38,11 +42,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     train_args.add_arguments(p)
 
 
-#: What makes a folder a run folder: a new run there would replace its checkpoints and append to its log.
-RUN_FILES = ("last.pt", "best.pt", "train_log.jsonl")
-SEED_MAX = 2**32 - 1
-
-
 def run(args: argparse.Namespace) -> int:
     from b2h_robot.train import require_torch
 
@@ -51,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
 
     check_options(args)  # every option before any data is read: a wrong value costs seconds, not a training run
     args.data = unique_data_paths(args.data)
-    made = _CreatedFolders()
+    made = CreatedFolders()
     ok = False
     try:
         prepare_outputs(args, made)
@@ -97,229 +96,3 @@ def _train(args: argparse.Namespace, cfg: Any) -> int:
         export_checkpoint(args.out / "best.pt", args.export)
         print(f"exported {args.export}", file=sys.stderr)
     return 0
-
-
-# -- the checks made before any data is read ----------------------------------------------------------------------
-
-
-def _show(v: Any) -> str:
-    return f"{v:g}" if isinstance(v, float) else str(v)
-
-
-def _expect(ok: bool, option: str, value: Any, expected: str) -> None:
-    if not ok:
-        raise ValueError(f"{option} {_show(value)}: expected {expected}")
-
-
-def check_options(args: argparse.Namespace) -> None:
-    """A ValueError naming the option as typed and its value for the first option out of its range, of options
-    that exclude each other, or of an input path that does not exist."""
-    from b2h_robot.evaluate.dataset import WINDOW_FRAMES
-    from b2h_robot.formats.clip import FPS_RANGE
-
-    conflict = train_args.argument_conflict(args)
-    if conflict:
-        raise ValueError(conflict)
-
-    def g(name: str, default: Any = None) -> Any:  # an option the namespace may lack (the distributed entry's)
-        return getattr(args, name, default)
-
-    _expect(args.epochs >= 1, "--epochs", args.epochs, "an integer >= 1")
-    _expect(args.batch_size >= 1, "--batch-size", args.batch_size, "an integer >= 1")
-    _expect(args.adv_every >= 0, "--adv-every", args.adv_every, "an integer >= 0 (0 = no adversarial epochs)")
-    if args.batch_size < 2 and 0 < args.adv_every <= args.epochs:
-        raise ValueError(f"--batch-size {args.batch_size}: expected at least 2 with adversarial epochs (the "
-                         "discriminator's batch normalisation needs two windows per batch), or pass --adv-every 0")
-    _expect(args.size >= 1, "--size", args.size, "an integer >= 1 (the smallest network the generator builds)")
-    _expect(0 <= args.seed <= SEED_MAX, "--seed", args.seed, f"an integer from 0 to {SEED_MAX}")
-    cpus = os.cpu_count() or 1
-    if args.threads == 2 and cpus < 2:  # the default on a one-core machine: one thread
-        args.threads = cpus
-    _expect(1 <= args.threads <= cpus, "--threads", args.threads, f"an integer from 1 to {cpus} (this machine's cores)")
-    if args.max_steps_per_epoch is not None:
-        _expect(args.max_steps_per_epoch >= 1, "--max-steps-per-epoch", args.max_steps_per_epoch,
-                "an integer >= 1 (leave it out for no limit)")
-
-    def finite(option: str, v: float, low: float, high: float | None = None, *, strict_low: bool = False,
-               strict_high: bool = True, expected: str = "") -> None:
-        ok = math.isfinite(v) and (v > low if strict_low else v >= low)
-        if high is not None:
-            ok = ok and (v < high if strict_high else v <= high)
-        if not expected:
-            expected = f"a finite number {'>' if strict_low else '>='} {low:g}"
-        _expect(ok, option, v, expected)
-
-    finite("--lr", args.lr, 0.0, strict_low=True)
-    finite("--adv-weight", args.adv_weight, 0.0, expected="a finite number >= 0 (0 = no adversarial term)")
-    finite("--dropout", args.dropout, 0.0, 1.0, expected="a rate from 0 to below 1")
-    lo, hi = FPS_RANGE
-    finite("--fps", args.fps, lo, hi, strict_high=False, expected=f"a frame rate from {lo:g} to {hi:g}")
-    finite("--val-fraction", args.val_fraction, 0.0, 1.0, expected="a share from 0 to below 1")
-    if args.time_budget_min is not None:
-        finite("--time-budget-min", args.time_budget_min, 0.0, strict_low=True,
-               expected="a finite number of minutes > 0 (leave it out for no budget)")
-    finite("--ema-decay", float(g("ema_decay", 0.0)), 0.0, 1.0, expected="a number from 0 (off) to below 1, e.g. 0.997")
-    for option, name in (("--vel-weight", "vel_weight"), ("--speed-weight", "speed_weight"),
-                         ("--input-offset", "input_offset_std"), ("--stream-delta-weight", "stream_delta_weight")):
-        finite(option, float(g(name, 0.0)), 0.0, expected="a finite number >= 0 (0 = off)")
-
-    window, tail, stream = int(g("teacher_window", 0)), int(g("teacher_tail", 0)), int(g("teacher_stream", 0))
-    lookahead = int(g("stream_lookahead", 4))
-    _expect(window == 0 or (8 <= window < WINDOW_FRAMES and window % 4 == 0), "--teacher-window", window,
-            f"0 (off) or a multiple of 4 from 8 to {WINDOW_FRAMES - 4} (shorter than the {WINDOW_FRAMES}-frame "
-            "training window)")
-    _expect(tail >= 0, "--teacher-tail", tail, "an integer >= 0 (0 = the whole window)")
-    if tail and not window:
-        raise ValueError(f"--teacher-tail {tail} needs --teacher-window (it weights the short windows' last frames)")
-    _expect(tail <= window, "--teacher-tail", tail, f"1 to --teacher-window ({window}) frames")
-    _expect(stream >= 0 and stream != 1 and stream <= 64, "--teacher-stream", stream,
-            "0 (off) or 2 to 64 consecutive windows")
-    if stream and (not window or tail):
-        raise ValueError(f"--teacher-stream {stream} needs --teacher-window (the streaming window) and no "
-                         "--teacher-tail (the stream's loss is on the frame the node emits)")
-    _expect(lookahead >= 0, "--stream-lookahead", lookahead, "an integer >= 0")
-    if stream:
-        _expect(lookahead <= window - 2, "--stream-lookahead", lookahead, f"0 to {window - 2} frames (below "
-                f"--teacher-window {window} minus 1)")
-
-    if g("backend") is not None and not args.distributed:
-        raise ValueError(f"--backend {args.backend} is only used with --distributed (one process has no backend)")
-    both = sorted(set(args.test_speakers or ()) & set(g("val_speakers") or ()))
-    if both:
-        raise ValueError(f"--test-speakers and --val-speakers both name {both}; a speaker is held out for testing or "
-                         "for validation, not both")
-    for flag, paths in (("--data", args.data), ("--teacher", args.teacher or []), ("--init", [args.init])):
-        missing = [str(p) for p in paths if p is not None and not Path(p).exists()]
-        if missing:
-            raise ValueError(f"{flag}: no such file or folder: {', '.join(missing)}")
-    for flag, paths in (("--teacher", args.teacher or []), ("--init", [args.init])):
-        folders = [str(p) for p in paths if p is not None and Path(p).is_dir()]
-        if folders:
-            raise ValueError(f"{flag}: {', '.join(folders)} is a folder; expected a checkpoint file (.pt)")
-
-
-def unique_data_paths(paths: list[str]) -> list[str]:
-    """``--data`` without the paths given twice or inside another given folder (their clips would be read twice,
-    and one clip could land in training and validation); a note line names the ones dropped."""
-    resolved = [(p, Path(p).resolve()) for p in paths]
-    kept: list[tuple[str, Path]] = []
-    dropped = []
-    for i, (p, r) in enumerate(resolved):
-        same = next((q for q, rq in kept if rq == r), None)
-        if same is not None:
-            dropped.append(f"{p} (given twice)" if p == same else f"{p} (the same as {same})")
-            continue
-        outer = next((q for j, (q, rq) in enumerate(resolved) if j != i and rq != r and rq.is_dir()
-                      and r.is_relative_to(rq)), None)  # fmt: skip
-        if outer is not None:
-            dropped.append(f"{p} (inside {outer})")
-            continue
-        kept.append((p, r))
-    if dropped:
-        print(f"note: --data names the same data more than once; read once, dropped: {', '.join(dropped)}",
-              file=sys.stderr)
-    return [p for p, _ in kept]
-
-
-class _CreatedFolders:
-    """The folders this run made (the outermost of each path), so that a failed run can remove them when empty."""
-
-    def __init__(self) -> None:
-        self.tops: list[Path] = []
-
-    @staticmethod
-    def first_missing(folder: Path) -> Path | None:
-        """The outermost folder of ``folder`` and its parents that does not exist (None: ``folder`` exists)."""
-        missing = None
-        for p in (folder, *folder.parents):
-            if p.exists():
-                break
-            missing = p
-        return missing
-
-    def mkdir(self, folder: Path, option: str, shown: Path) -> None:
-        top = self.first_missing(folder)
-        existing = next((p for p in (folder, *folder.parents) if p.exists()), None)
-        if existing is not None and not existing.is_dir():
-            what = "is a file" if existing == folder else f"is inside {existing}, a file"
-            raise ValueError(f"{option} {shown}: {what}, expected a folder")
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-        except OSError as e:
-            raise ValueError(f"{option} {shown}: cannot create the folder ({e.strerror or e})") from None
-        if top is not None:
-            self.tops.append(top)
-
-    def note(self, top: Path | None) -> None:
-        if top is not None and top.is_dir():
-            self.tops.append(top)
-
-    def remove_if_empty(self) -> None:
-        for top in reversed(self.tops):
-            if not top.is_dir():
-                continue
-            for dirpath, _, filenames in os.walk(top, topdown=False):
-                if not filenames:
-                    try:
-                        os.rmdir(dirpath)  # only when empty: a folder some file (or another run) put here stays
-                    except OSError:
-                        pass
-
-
-def prepare_outputs(args: argparse.Namespace, made: _CreatedFolders) -> None:
-    """``--out`` a folder that can be written and holds no run unless ``--resume`` (then its ``last.pt``);
-    ``--export`` a file that can be written (``check_output_path``)."""
-    from b2h_robot.common.paths import check_output_path
-
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out}: is a file, expected a folder")
-    if args.resume:
-        if not (out / "last.pt").is_file():
-            raise ValueError(f"--resume: {out / 'last.pt'} does not exist; nothing to resume (leave out --resume to "
-                             "start a new run there)")
-    else:
-        held = [n for n in RUN_FILES if (out / n).exists()]
-        if held:
-            raise ValueError(f"--out {out} holds a run ({', '.join(held)}); pass --resume to continue it, or another "
-                             "--out")
-    made.mkdir(out, "--out", out)
-    probe = out / f".b2h-train.{os.getpid()}.probe"
-    try:
-        probe.open("xb").close()
-        probe.unlink()
-    except OSError as e:
-        raise ValueError(f"--out {out}: cannot write in it ({e.strerror or e})") from None
-    if args.export is not None:
-        export = Path(args.export)
-        own = {(out / n).resolve(): n for n in RUN_FILES}
-        if export.resolve() in own:
-            raise ValueError(f"--export {export}: is the run's own {own[export.resolve()]}; give another file, e.g. "
-                             f"{out / 'model.onnx'}")
-        above = next((p for p in export.parents if p.exists()), None)
-        if above is not None and not above.is_dir():
-            raise ValueError(f"--export {export}: is inside {above}, a file; expected a file path in a folder")
-        top = made.first_missing(export.parent)
-        check_output_path(export, "--export")  # a folder, a path under a file, no write permission: refused now
-        made.note(top)
-
-
-def check_checkpoints(args: argparse.Namespace, cfg: Any) -> None:
-    """The checkpoints the run starts from (``--resume``'s ``last.pt``, ``--init``, ``--teacher``) fit this run's
-    network and frame rate: checked now, not after the data is read."""
-    from b2h_robot.train.trainer import (
-        TrainConfig,
-        check_init_compatible,
-        check_resumable,
-        check_teacher,
-        load_checkpoint,
-    )
-
-    if args.resume:
-        last = Path(args.out) / "last.pt"
-        check_resumable(load_checkpoint(last), cfg, last)
-    elif args.init is not None:
-        check_init_compatible(load_checkpoint(args.init), cfg, args.init)
-    for t in args.teacher or ():
-        tcfg = TrainConfig.from_dict(load_checkpoint(t)["config"])
-        check_teacher(tcfg, t, cfg.arm_input, cfg.generator.in_dim, cfg.fps)

@@ -26,7 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dropout", type=float, default=0.5)
     p.add_argument("--size", type=int, default=256, help="embedding size P = D (default 256)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    p.add_argument("--threads", type=int, default=None, help="torch threads (default 2, or 1 on a one-core machine)")
     p.add_argument("--fps", type=float, default=30.0, help="clips are resampled to this rate (default 30)")
     p.add_argument("--test-speakers", nargs="*", default=[], metavar="SPEAKER", help="speakers held out of training")
     p.add_argument("--val-speakers", nargs="*", default=[], metavar="SPEAKER",
@@ -175,7 +175,7 @@ def config_from_args(args: argparse.Namespace):
         adv_weight=args.adv_weight,
         adv_every=args.adv_every,
         seed=args.seed,
-        threads=args.threads,
+        threads=2 if args.threads is None else args.threads,  # (run_checks resolves the default per machine)
         fps=args.fps,
         max_steps_per_epoch=args.max_steps_per_epoch,
         time_budget_s=None if args.time_budget_min is None else args.time_budget_min * 60.0,

@@ -364,7 +364,15 @@ def main(argv: list[str] | None = None) -> int:
     """``torchrun ... -m b2h_robot.train.distributed ARGS``: ``b2h-robot train --distributed ARGS``."""
     import argparse
 
-    from b2h_robot.train.args import add_arguments, argument_conflict
+    from b2h_robot.train.args import add_arguments, config_from_args
+    from b2h_robot.train.run_checks import (
+        CreatedFolders,
+        check_checkpoints,
+        check_options,
+        prepare_outputs,
+        unique_data_paths,
+    )
+    from b2h_robot.train.trainer import TrainingDiverged
 
     parser = argparse.ArgumentParser(prog="python -m b2h_robot.train.distributed",
                                      description="b2h-robot train --distributed (under torchrun)")
@@ -373,15 +381,33 @@ def main(argv: list[str] | None = None) -> int:
     if "--distributed" not in argv:
         argv.append("--distributed")
     args = parser.parse_args(argv)
-    conflict = argument_conflict(args)
-    if conflict:
-        print(conflict, file=sys.stderr)
+    prog = parser.prog
+    try:  # the checks of b2h-robot train, in its order, before any data is read
+        check_options(args)
+        args.data = unique_data_paths(args.data)
+    except ValueError as e:
+        print(f"{prog}: {e}", file=sys.stderr)
         return 2
+    made = CreatedFolders()
+    ok = False
     try:
-        return run_cli(args)
+        prepare_outputs(args, made)
+        check_checkpoints(args, config_from_args(args))
+        rc = run_cli(args)
+        ok = rc == 0
+        return rc
+    except (ValueError, OSError) as e:
+        print(f"{prog}: {e}", file=sys.stderr)
+        return 2
+    except TrainingDiverged as e:  # a failure while running: exit 1
+        print(f"{prog}: {e}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    finally:
+        if not ok:
+            made.remove_if_empty()
 
 
 if __name__ == "__main__":
