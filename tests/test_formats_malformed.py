@@ -78,8 +78,9 @@ def _every_command(path, capsys, tmp_path) -> list[tuple[str, int, str]]:
 
 def _assert_refused_everywhere(path, words, capsys, tmp_path):
     for name, rc, err in _every_command(path, capsys, tmp_path):
-        # convert and show report a bad input as a failed file (exit 1); run and eval as a user error (exit 2)
-        assert rc == (1 if name in ("convert", "show") else 2), (name, rc, err)
+        # convert reports a bad input among its files as a failed file (exit 1); show, run and eval as a user
+        # error (exit 2)
+        assert rc == (1 if name == "convert" else 2), (name, rc, err)
         assert f"{path}: {words}" in err, (name, err)
         if rc == 2:
             assert f"b2h-robot {name.split()[0]}: {path}: {words}" in err, (name, err)
@@ -215,7 +216,7 @@ def test_a_bvh_frame_time_outside_the_range_names_file_line_field_and_value(tmp_
         read_bvh(p)
     assert str(e.value).startswith(f"{p}:18: bad Frame Time: {ft} s is {fps} fps, outside the plausible 1 to 1000 fps")
     rc, err = _cli(["convert", str(p), "--out", str(tmp_path / "o.npz")], capsys)
-    assert rc == 1 and f"error: {p}:18: bad Frame Time: {ft} s is {fps} fps" in err
+    assert rc == 1 and f"b2h-robot convert: {p}:18: bad Frame Time: {ft} s is {fps} fps" in err
     assert not (tmp_path / "o.npz").exists()
 
 
@@ -231,7 +232,7 @@ def test_a_folder_with_no_motion_file_says_what_is_accepted(tmp_path, capsys):
                           "full_bodies2.npy and full_hands2.npy, or give one motion file (.bvh, .npz, .npy, .mcap)")
     assert "full_bodies2.npy: file not found" not in msg
     rc, err = _cli(["show", str(d), "--out", str(tmp_path / "o.png")], capsys)
-    assert rc == 1 and f"error: {d}: a folder with no motion file" in err
+    assert rc == 2 and f"b2h-robot show: {d}: a folder with no motion file" in err
     rc, err = _cli(["run", "--source", f"replay:{d}?speed=0", "--sink", f"record:{tmp_path / 'r.npz'}",
                     "--log-level", "error"], capsys)  # fmt: skip
     assert rc == 2 and f"b2h-robot run: {d}: a folder with no motion file" in err
@@ -275,9 +276,9 @@ def test_a_bvh_that_is_not_utf8_text_says_what_it_is(tmp_path, capsys, encode, w
     assert str(e.value).startswith(f"{p}: {words}"), str(e.value)
     assert "no MOTION section" not in str(e.value)
     rc, err = _cli(["convert", str(p), "--out", str(tmp_path / "o.npz")], capsys)
-    assert rc == 1 and f"error: {p}: {words}" in err
+    assert rc == 1 and f"b2h-robot convert: {p}: {words}" in err
     rc, err = _cli(["show", str(p), "--out", str(tmp_path / "o.png")], capsys)
-    assert rc == 1 and f"error: {p}: {words}" in err
+    assert rc == 2 and f"b2h-robot show: {p}: {words}" in err
 
 
 def test_a_utf8_bvh_with_a_byte_order_mark_is_read(tmp_path):
@@ -305,7 +306,7 @@ def test_a_joint_map_that_is_not_utf8_text_names_the_file(tmp_path, capsys, cont
     bvh = tmp_path / "t.bvh"
     bvh.write_text(SMALL_BVH)
     rc, err = _cli(["convert", str(bvh), "--joint-map", str(m), "--out", str(tmp_path / "o.npz")], capsys)
-    assert rc == 2 and f"error: {m}: {words}" in err
+    assert rc == 2 and f"b2h-robot convert: {m}: {words}" in err
 
 
 def test_a_dataset_csv_that_is_not_utf8_names_the_file(tmp_path):

@@ -96,7 +96,7 @@ def test_convert_cli_on_the_real_clips(tmp_path, capsys):
     rc = cli_main(["convert", *paths, str(bad), "--out", str(tmp_path / "out")])
     assert rc == 1
     err = capsys.readouterr().err
-    assert str(bad) in err and "error" in err
+    assert f"b2h-robot convert: {bad}" in err
     for n in FILES:
         clip = load_clip(tmp_path / "out" / (Path(n).stem + ".npz"))
         assert clip.hands is not None and clip.n_frames == FILES[n][1]

@@ -158,7 +158,7 @@ def test_a_recording_cut_off_by_a_crash_is_an_error_unless_partial(tmp_path, ges
     out = tmp_path / "cut.npz"
     assert main(["convert", str(cut), "--out", str(out)]) == 1
     err = capsys.readouterr().err
-    assert f"error: {cut}: a truncated or damaged MCAP recording" in err and "Traceback" not in err
+    assert f"b2h-robot convert: {cut}: a truncated or damaged MCAP recording" in err and "Traceback" not in err
     assert not out.exists()
     assert main(["convert", str(cut), "--out", str(out), "--partial"]) == 0
     err = capsys.readouterr().err

@@ -52,6 +52,6 @@ def test_show_reads_bvh_and_time_range(tmp_path):
 def test_show_errors(tmp_path, capsys):
     p = save_clip(_clip(), tmp_path / "c.npz")
     assert cli_main(["show", str(p), "--out", str(tmp_path / "x.png"), "--frames", "0"]) == 2
-    assert cli_main(["show", str(tmp_path / "missing.npz"), "--out", str(tmp_path / "x.png")]) == 1
+    assert cli_main(["show", str(tmp_path / "missing.npz"), "--out", str(tmp_path / "x.png")]) == 2
     assert "file not found" in capsys.readouterr().err
     assert cli_main(["show", str(p), "--out", str(tmp_path / "x.png"), "--start-s", "5"]) == 2

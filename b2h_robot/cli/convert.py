@@ -77,14 +77,14 @@ def run(args: argparse.Namespace) -> int:
 
     lo, hi = FPS_RANGE
     if args.fps is not None and not (lo <= args.fps <= hi):  # NaN fails both
-        print(f"error: --fps must be a frame rate of {lo:g} to {hi:g} fps, got {args.fps}", file=sys.stderr)
+        print(f"b2h-robot convert: --fps must be a frame rate of {lo:g} to {hi:g} fps, got {args.fps}", file=sys.stderr)
         return 2
     jm = None
     if args.joint_map:
         try:
             jm = get_joint_map(args.joint_map)
         except ClipFormatError as e:
-            print(f"error: {e}", file=sys.stderr)
+            print(f"b2h-robot convert: {e}", file=sys.stderr)
             return 2
     if len(args.inputs) == 1:
         from b2h_robot.formats.datasets import detect_dataset
@@ -92,22 +92,22 @@ def run(args: argparse.Namespace) -> int:
         try:
             ds = detect_dataset(args.inputs[0])
         except ClipFormatError as e:
-            print(f"error: {e}", file=sys.stderr)
+            print(f"b2h-robot convert: {e}", file=sys.stderr)
             return 2
         if ds is not None:
             return _convert_dataset(ds, args)
     if args.fps is not None:
-        print("error: --fps resamples the takes of a dataset root; a file keeps its own rate", file=sys.stderr)
+        print("b2h-robot convert: --fps resamples the takes of a dataset root; a file keeps its own rate", file=sys.stderr)
         return 2
     files = _expand(args.inputs)
     if not files:
-        print("error: no input files", file=sys.stderr)
+        print("b2h-robot convert: no input files", file=sys.stderr)
         return 2
     out = Path(args.out)
     single = len(files) == 1 and not (out.is_dir() or str(args.out).endswith(("/", "\\")))
     if not single:
         if (out.exists() and not out.is_dir()) or (not out.exists() and out.suffix.lower() == ".npz"):
-            print(f"error: --out {out}: {len(files)} inputs need an output folder, not a file", file=sys.stderr)
+            print(f"b2h-robot convert: --out {out}: {len(files)} inputs need an output folder, not a file", file=sys.stderr)
             return 2
         out.mkdir(parents=True, exist_ok=True)
     failures: list[tuple[Path, str]] = []
@@ -146,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
         except (ValueError, TypeError, IndexError, KeyError) as e:  # a reader refusing a layout it did not expect
             failures.append((f, f"{f}: {type(e).__name__}: {e}"))
     for _f, msg in failures:
-        print(f"error: {msg}", file=sys.stderr)
+        print(f"b2h-robot convert: {msg}", file=sys.stderr)
     if len(files) > 1 and not args.quiet:
         tail = f"; {len(failures)} failed" if failures else ""
         print(f"converted {written} of {len(files)} files into {out}{tail}")
@@ -158,7 +158,7 @@ def _convert_dataset(ds, args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():
-        print(f"error: --out {out}: a dataset needs an output folder, not a file", file=sys.stderr)
+        print(f"b2h-robot convert: --out {out}: a dataset needs an output folder, not a file", file=sys.stderr)
         return 2
     print(f"{ds.root}: {ds.info.title}, layout {ds.info.layout}; {len(ds.takes)} takes; licence {ds.info.licence}",
           file=sys.stderr)
