@@ -97,7 +97,8 @@ def run(args: argparse.Namespace) -> int:
         if ds is not None:
             return _convert_dataset(ds, args)
     if args.fps is not None:
-        print("b2h-robot convert: --fps resamples the takes of a dataset root; a file keeps its own rate", file=sys.stderr)
+        print("b2h-robot convert: --fps resamples the takes of a dataset root; a file keeps its own rate",
+              file=sys.stderr)
         return 2
     files = _expand(args.inputs)
     if not files:
@@ -107,7 +108,8 @@ def run(args: argparse.Namespace) -> int:
     single = len(files) == 1 and not (out.is_dir() or str(args.out).endswith(("/", "\\")))
     if not single:
         if (out.exists() and not out.is_dir()) or (not out.exists() and out.suffix.lower() == ".npz"):
-            print(f"b2h-robot convert: --out {out}: {len(files)} inputs need an output folder, not a file", file=sys.stderr)
+            print(f"b2h-robot convert: --out {out}: {len(files)} inputs need an output folder, not a file",
+                  file=sys.stderr)
             return 2
         out.mkdir(parents=True, exist_ok=True)
     failures: list[tuple[Path, str]] = []

@@ -39,7 +39,8 @@ def run(args: argparse.Namespace) -> int:
     from b2h_robot.formats.ros2_bag import truncation_warning
 
     if not 1 <= args.frames <= MAX_FRAMES:
-        print(f"b2h-robot show: --frames must be 1 to {MAX_FRAMES} (one panel each), got {args.frames}", file=sys.stderr)
+        print(f"b2h-robot show: --frames must be 1 to {MAX_FRAMES} (one panel each), got {args.frames}",
+              file=sys.stderr)
         return 2
     if not 10 <= args.dpi <= 600:
         print(f"b2h-robot show: --dpi must be 10 to 600, got {args.dpi}", file=sys.stderr)
