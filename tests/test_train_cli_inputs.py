@@ -342,3 +342,15 @@ def test_a_teacher_at_another_frame_rate_is_refused(corp, run16, tmp_path, capsy
     # the same teacher at its own rate teaches
     rc, _, err = _train(capsys, "--data", corp, "--out", out, *TINY, "--teacher", run16 / "best.pt")
     assert rc == 0, err
+
+
+def test_a_checkpoint_that_cannot_be_written_is_a_failure_while_running(corp, tmp_path, capsys, monkeypatch):
+    """A full disk while training is exit 1 (a failure while running), not 2 (a user's mistake), in one line."""
+    import torch
+
+    def full_disk(*_a, **_k):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(torch, "save", full_disk)
+    rc, _, err = _train(capsys, "--data", corp, "--out", tmp_path / "r", *TINY)
+    assert rc == 1 and "b2h-robot train: [Errno 28] No space left on device" in err and "Traceback" not in err

@@ -86,7 +86,11 @@ def _train(args: argparse.Namespace, cfg: Any) -> int:
         trainer.init_from(args.init)
     n_val = 0 if trainer.val_x is None else len(trainer.val_x)
     print(f"{len(trainer.train_x)} training windows, {n_val} validation windows", file=sys.stderr)
-    summary = trainer.fit()
+    try:
+        summary = trainer.fit()
+    except OSError as e:  # a checkpoint that cannot be written (a full disk, a folder gone): a failure while running
+        print(f"b2h-robot train: {e} (OUT/last.pt, if there is one, is the last epoch written)", file=sys.stderr)
+        return 1
     print(json.dumps(summary))
     if summary.get("best_val_l1_note"):
         print(f"note: best_val_l1 is null: {summary['best_val_l1_note']}", file=sys.stderr)
