@@ -108,11 +108,11 @@ def test_a_checkpoint_with_non_finite_weights_is_refused_naming_the_tensor(files
     bad[key].reshape(-1)[7] = value
     torch.save(_ckpt(bad), tmp_path / "bad.pth")
     rc = main(["import-official", str(tmp_path / "bad.pth"), "--preprocess", str(d / "pre.npz"),
-               "--out", str(tmp_path / "x.onnx")])
+               "--out", str(tmp_path / "new" / "models" / "x.onnx")])
     assert rc == 2
     line = _error_line(capsys, "import-official")
     assert f"{tmp_path / 'bad.pth'}: tensor {key!r}" in line and "1 non-finite value(s)" in line, line
-    assert not (tmp_path / "x.onnx").exists()
+    assert not (tmp_path / "new").exists()  # nor the folders --out named: a refused import leaves none behind
 
 
 def test_the_first_bad_tensor_is_named_and_negative_variances_are_refused(files):

@@ -69,8 +69,8 @@ def test_bad_options_name_the_option(tmp_path, capsys, extra, words):
 def test_out_that_is_a_file_is_refused(tmp_path, capsys, cmd):
     good = tmp_path / "good.npz"
     good.write_bytes(b"a file")
-    for out, words in [(good, f"--out {good}: is a file, expected a folder"),
-                       (good / "sub", f"--out {good / 'sub'}: {good} is a file, expected a folder")]:  # fmt: skip
+    inside = f"--out {good / 'sub'}: is inside {good}, a file, expected a folder"
+    for out, words in [(good, f"--out {good}: is a file, expected a folder"), (good / "sub", inside)]:
         argv = _synth(out) if cmd == "synth" else ["demo", "--out", str(out), "--seconds", "1", "--no-sim"]
         assert main(argv) == 2
         err = _err(capsys)
@@ -95,7 +95,7 @@ def test_a_failed_run_removes_the_folders_it_made(tmp_path, monkeypatch, capsys)
 
 
 def test_a_failed_run_keeps_what_it_wrote(tmp_path):
-    from b2h_robot.cli.synth import output_folder
+    from b2h_robot.common.paths import output_folder
 
     out = tmp_path / "new" / "c"
     with pytest.raises(RuntimeError), output_folder(out) as folder:

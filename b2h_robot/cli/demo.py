@@ -169,7 +169,7 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from b2h_robot.cli.run import write_metrics
-    from b2h_robot.cli.synth import output_folder
+    from b2h_robot.common.paths import output_folder
     from b2h_robot.formats.clip import save_clip
     from b2h_robot.node.build import load_generator
     from b2h_robot.node.config import load_config

@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Iterator
-from contextlib import contextmanager
-from pathlib import Path
+
+from b2h_robot.common.paths import output_folder
 
 NAME = "synth"
 HELP = "generate the procedural gesture corpus (arms + hands, 30 fps clips) that trains the shipped model"
@@ -99,48 +98,6 @@ def _share(s: str) -> float:
     return v
 
 
-@contextmanager
-def output_folder(path: str | Path, what: str = "--out") -> Iterator[Path]:
-    """The folder ``path``, created (with its missing parents) if need be; refused, naming ``what``, when it is a
-    file or cannot be made.  When the body fails, the folders made here that are still empty (the body's own empty
-    subfolders too) are removed again: a failed run leaves no empty folder behind."""
-    p = Path(path)
-    created = []  # the folders this makes, deepest first
-    q = p
-    while not q.exists() and q != q.parent:
-        created.append(q)
-        q = q.parent
-    if q.exists() and not q.is_dir():
-        where = "is a file" if q == p else f"{q} is a file"
-        raise ValueError(f"{what} {p}: {where}, expected a folder")
-    try:
-        p.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise ValueError(f"{what} {p}: cannot create the folder ({e.strerror or e})") from None
-    try:
-        yield p
-    except BaseException:
-        if created:
-            _remove_empty_folders(created[0])
-            for d in created[1:]:
-                try:
-                    d.rmdir()
-                except OSError:  # not empty (or gone): what is left stays
-                    break
-        raise
-
-
-def _remove_empty_folders(top: Path) -> None:
-    """Remove ``top`` and the folders under it if they hold no file (a folder with a file stays, and its parents)."""
-    if not top.is_dir() or top.is_symlink():
-        return
-    for sub in top.iterdir():
-        if sub.is_dir() and not sub.is_symlink():
-            _remove_empty_folders(sub)
-    try:
-        top.rmdir()
-    except OSError:
-        pass
 
 
 def run(args: argparse.Namespace) -> int:

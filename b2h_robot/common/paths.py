@@ -1,12 +1,15 @@
 """Output paths checked before the work that fills them: a recording, a metrics file or a calibration that cannot
-be written is refused when the node starts, not lost when it stops."""
+be written is refused when the node starts, not lost when it stops; and output folders that a failed run leaves
+as it found them (the folders it made are removed again while they are empty)."""
 
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["check_output_path"]
+__all__ = ["CreatedFolders", "check_output_path", "output_folder"]
 
 
 def check_output_path(path: str | Path, what: str) -> Path:
@@ -28,3 +31,63 @@ def check_output_path(path: str | Path, what: str) -> Path:
     except OSError as e:
         raise ValueError(f"{what}: cannot write in {p.parent} ({e.strerror or e})") from None
     return p
+
+
+class CreatedFolders:
+    """The folders this run made (the outermost of each path), so that a failed run can remove them when empty."""
+
+    def __init__(self) -> None:
+        self.tops: list[Path] = []
+
+    @staticmethod
+    def first_missing(folder: Path) -> Path | None:
+        """The outermost folder of ``folder`` and its parents that does not exist (None: ``folder`` exists)."""
+        missing = None
+        for p in (folder, *folder.parents):
+            if p.exists():
+                break
+            missing = p
+        return missing
+
+    def mkdir(self, folder: Path, option: str, shown: Path) -> None:
+        top = self.first_missing(folder)
+        existing = next((p for p in (folder, *folder.parents) if p.exists()), None)
+        if existing is not None and not existing.is_dir():
+            what = "is a file" if existing == folder else f"is inside {existing}, a file"
+            raise ValueError(f"{option} {shown}: {what}, expected a folder")
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise ValueError(f"{option} {shown}: cannot create the folder ({e.strerror or e})") from None
+        if top is not None:
+            self.tops.append(top)
+
+    def note(self, top: Path | None) -> None:
+        if top is not None and top.is_dir():
+            self.tops.append(top)
+
+    def remove_if_empty(self) -> None:
+        for top in reversed(self.tops):
+            if not top.is_dir():
+                continue
+            for dirpath, _, filenames in os.walk(top, topdown=False):
+                if not filenames:
+                    try:
+                        os.rmdir(dirpath)  # only when empty: a folder some file (or another run) put here stays
+                    except OSError:
+                        pass
+
+
+@contextmanager
+def output_folder(path: str | Path, what: str = "--out") -> Iterator[Path]:
+    """The folder ``path``, created (with its missing parents) if need be; refused, naming ``what``, when it is a
+    file, lies under a file or cannot be made.  When the body fails, the folders made here that are still empty
+    (the body's own empty subfolders too) are removed again: a failed run leaves no empty folder behind."""
+    p = Path(path)
+    made = CreatedFolders()
+    made.mkdir(p, what, p)
+    try:
+        yield p
+    except BaseException:
+        made.remove_if_empty()
+        raise

@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from b2h_robot.common.paths import CreatedFolders
 from b2h_robot.model.generator import max_threads
 from b2h_robot.train import args as train_args
 
@@ -142,51 +143,6 @@ def unique_data_paths(paths: list[str]) -> list[str]:
         print(f"note: --data names the same data more than once; read once, dropped: {', '.join(dropped)}",
               file=sys.stderr)
     return [p for p, _ in kept]
-
-
-class CreatedFolders:
-    """The folders this run made (the outermost of each path), so that a failed run can remove them when empty."""
-
-    def __init__(self) -> None:
-        self.tops: list[Path] = []
-
-    @staticmethod
-    def first_missing(folder: Path) -> Path | None:
-        """The outermost folder of ``folder`` and its parents that does not exist (None: ``folder`` exists)."""
-        missing = None
-        for p in (folder, *folder.parents):
-            if p.exists():
-                break
-            missing = p
-        return missing
-
-    def mkdir(self, folder: Path, option: str, shown: Path) -> None:
-        top = self.first_missing(folder)
-        existing = next((p for p in (folder, *folder.parents) if p.exists()), None)
-        if existing is not None and not existing.is_dir():
-            what = "is a file" if existing == folder else f"is inside {existing}, a file"
-            raise ValueError(f"{option} {shown}: {what}, expected a folder")
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-        except OSError as e:
-            raise ValueError(f"{option} {shown}: cannot create the folder ({e.strerror or e})") from None
-        if top is not None:
-            self.tops.append(top)
-
-    def note(self, top: Path | None) -> None:
-        if top is not None and top.is_dir():
-            self.tops.append(top)
-
-    def remove_if_empty(self) -> None:
-        for top in reversed(self.tops):
-            if not top.is_dir():
-                continue
-            for dirpath, _, filenames in os.walk(top, topdown=False):
-                if not filenames:
-                    try:
-                        os.rmdir(dirpath)  # only when empty: a folder some file (or another run) put here stays
-                    except OSError:
-                        pass
 
 
 def prepare_outputs(args: argparse.Namespace, made: CreatedFolders) -> None:
