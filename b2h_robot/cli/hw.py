@@ -20,6 +20,9 @@ from pathlib import Path
 
 from b2h_robot.bus.family import FAMILIES, SERVO_PROTOCOLS
 
+#: the highest ID a servo may take: 253-255 are the protocols' reserved and broadcast IDs
+MAX_SERVO_ID = 252
+
 NAME = "hw"
 HELP = "servo bring-up: scan, ping, status, calibrate, set-id; emulate a virtual bus"
 DESCRIPTION = __doc__
@@ -123,8 +126,8 @@ def _check_number(value: float, option: str, *, positive: bool = False, probabil
 
 
 def _check_servo_id(sid: int, option: str) -> None:
-    if not 0 <= sid <= 252:  # 253-255 are the protocols' reserved and broadcast IDs
-        raise ValueError(f"{option} must be a servo ID in 0..252, got {sid}")
+    if not 0 <= sid <= MAX_SERVO_ID:
+        raise ValueError(f"{option} must be a servo ID in 0..{MAX_SERVO_ID}, got {sid}")
 
 
 def _ask(prompt: str, yes_does: str = "confirm") -> str | None:
@@ -178,9 +181,9 @@ def _parse_ids(spec: str) -> list[int]:
         if b < a:
             raise ValueError(f"--ids: {part.strip()!r} is an empty range; write the lower ID first ({b}-{a})")
         out.extend(range(a, b + 1))
-    bad = [i for i in out if not 0 <= i <= 252]
+    bad = [i for i in out if not 0 <= i <= MAX_SERVO_ID]
     if bad:
-        raise ValueError(f"--ids: servo IDs must be in 0..252, got {bad}")
+        raise ValueError(f"--ids: servo IDs must be in 0..{MAX_SERVO_ID}, got {bad}")
     return out
 
 
@@ -246,9 +249,9 @@ def _ping(args) -> int:
     ids = args.ids or sorted(expected)
     if not ids:
         raise ValueError("give --id N [N ...] or --hand PROFILE")
-    bad = [i for i in ids if not 0 <= i <= 252]
-    if bad:  # 253-255 are the protocols' reserved and broadcast IDs
-        raise ValueError(f"--id must be a servo ID in 0..252, got {bad}")
+    bad = [i for i in ids if not 0 <= i <= MAX_SERVO_ID]
+    if bad:
+        raise ValueError(f"--id must be a servo ID in 0..{MAX_SERVO_ID}, got {bad}")
     port = _port(args, protocol, baud)
     rows, ok = [], True
     try:
@@ -427,8 +430,8 @@ def _set_id(args) -> int:
     from b2h_robot.bus.tables import model_by_number
 
     _check_servo_id(args.old_id, "--id")
-    if not 0 <= args.new_id <= 252:
-        raise ValueError(f"--new-id must be in 0..252, got {args.new_id}")
+    if not 0 <= args.new_id <= MAX_SERVO_ID:
+        raise ValueError(f"--new-id must be in 0..{MAX_SERVO_ID}, got {args.new_id}")
     if args.new_id == args.old_id:
         raise ValueError(f"--new-id {args.new_id} is the servo's ID already (--id); nothing to change")
     profile = _profile(args)

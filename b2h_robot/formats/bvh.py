@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from b2h_robot.formats.clip import FPS_RANGE, ClipFormatError
-from b2h_robot.formats.files import not_utf8_text
+from b2h_robot.formats.files import read_text_file
 from b2h_robot.skeleton.rotations import axis_rotation
 
 ROTATION_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
@@ -351,16 +351,7 @@ def _is_float(s: str) -> bool:
 def read_bvh(path: str | Path) -> BvhMotion:
     """Read and parse a BVH file; errors name the file and the line."""
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise ClipFormatError(f"{path}: file not found") from None
-    except OSError as e:
-        raise ClipFormatError(f"{path}: cannot read ({e})") from None
-    not_text = not_utf8_text(raw)
-    if not_text:
-        raise ClipFormatError(f"{path}: {not_text}, not BVH text (ASCII or UTF-8; save it as UTF-8)")
-    return parse_bvh_text(raw.decode("utf-8-sig", errors="replace"), str(path))
+    return parse_bvh_text(read_text_file(path, "BVH text", expected="ASCII or UTF-8", lenient=True), str(path))
 
 
 # --------------------------------------------------------------------------------------------- write

@@ -74,9 +74,11 @@ def not_utf8_text(raw: bytes) -> str | None:
     return f"a binary file (a NUL byte at offset {nul})"
 
 
-def read_text_file(path: str | Path, what: str) -> str:
+def read_text_file(path: str | Path, what: str, *, expected: str = "UTF-8 text", lenient: bool = False) -> str:
     """The text of a small UTF-8 file (a UTF-8 byte-order mark allowed), ``what`` (``"a joint map"``) in messages;
-    ClipFormatError naming the file when it is missing, unreadable, UTF-16, binary or not UTF-8."""
+    ClipFormatError naming the file when it is missing, unreadable, UTF-16 or binary (``expected`` says what it
+    should be), or not UTF-8.  ``lenient``: bytes that do not decode become U+FFFD instead (a BVH's comments may be
+    Latin-1)."""
     path = Path(path)
     try:
         raw = path.read_bytes()
@@ -86,7 +88,9 @@ def read_text_file(path: str | Path, what: str) -> str:
         raise ClipFormatError(f"{path}: cannot read ({e})") from None
     not_text = not_utf8_text(raw)
     if not_text:
-        raise ClipFormatError(f"{path}: {not_text}, not {what} (UTF-8 text; save it as UTF-8)")
+        raise ClipFormatError(f"{path}: {not_text}, not {what} ({expected}; save it as UTF-8)")
+    if lenient:
+        return raw.decode("utf-8-sig", errors="replace")
     try:
         return raw.decode("utf-8-sig")
     except UnicodeDecodeError as e:

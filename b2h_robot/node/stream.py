@@ -507,7 +507,6 @@ class StreamingInference:
         # windows the model failed (the hands hold the last good window's pose, or rest): logged at the first,
         # then counted at most every MODEL_ERROR_LOG_EVERY_S, and summed up at the end (model_error_summary)
         self.model_name = str(getattr(generator, "path", type(generator).__name__))
-        self._model_failures = 0
         self._first_model_error: str | None = None
         self._last_model_error: str | None = None
         self._model_errors_unlogged = 0
@@ -659,7 +658,6 @@ class StreamingInference:
     def _model_failed(self, error: str) -> None:
         """A window the model failed (``error`` says why): counted, and the user told (rate-limited)."""
         self.metrics.inc("model_errors")
-        self._model_failures += 1
         if self._failing_since is None and self._last_tick_now is not None:
             self._failing_since = self._last_tick_now
         self._last_model_error = error
@@ -675,19 +673,23 @@ class StreamingInference:
         self._model_errors_unlogged += 1
         if now - self._model_error_logged_at >= MODEL_ERROR_LOG_EVERY_S:
             log_event("model_errors", logging.WARNING, model=self.model_name,
-                      failed_windows=self._model_errors_unlogged, failed_windows_total=self._model_failures,
+                      failed_windows=self._model_errors_unlogged, failed_windows_total=self._failed_windows,
                       windows_ok=int(self.metrics.counters["inferences"]), error=error)  # fmt: skip
             self._model_errors_unlogged = 0
             self._model_error_logged_at = now
 
+    @property
+    def _failed_windows(self) -> int:
+        return int(self.metrics.counters["model_errors"])
+
     def model_error_summary(self) -> dict | None:
         """The windows the model failed so far (None: none): the model, how many failed and how many joined the
         output (``windows_ok``), the first and the last error."""
-        if not self._model_failures:
+        if not self._failed_windows:
             return None
         return {
             "model": self.model_name,
-            "failed_windows": self._model_failures,
+            "failed_windows": self._failed_windows,
             "windows_ok": int(self.metrics.counters["inferences"]),
             "first_error": self._first_model_error,
             "last_error": self._last_model_error,
