@@ -665,14 +665,14 @@ def check_init_compatible(ck: dict[str, Any], cfg: TrainConfig, path: str | Path
                          f"{hint + ' ' if hint else ''}(only --dropout may differ)")
 
 
-def check_teacher(tcfg: TrainConfig, path: str | Path, arm_input: str, in_dim: int, fps: float | None) -> None:
+def check_teacher(tcfg: TrainConfig, path: str | Path, arm_input: str, in_dim: int, fps: float) -> None:
     """A ValueError when teacher config ``tcfg`` (checkpoint ``path``) cannot teach a run reading ``arm_input``,
-    ``in_dim`` input channels at ``fps`` frames per second (None: not checked)."""
+    ``in_dim`` input channels at ``fps`` frames per second."""
     if tcfg.arm_input != arm_input:
         raise ValueError(f"--teacher {path}: it reads arm input {tcfg.arm_input!r}, this run {arm_input!r}")
     if in_dim != tcfg.generator.in_dim:
         raise ValueError(f"--teacher {path}: it takes {tcfg.generator.in_dim} input channels, the data has {in_dim}")
-    if fps is not None and abs(tcfg.fps - fps) > 1e-6:
+    if abs(tcfg.fps - fps) > 1e-6:
         raise ValueError(f"--teacher {path}: it was trained at {tcfg.fps:g} fps, this run at --fps {fps:g}; its "
                          "outputs are motion at its own rate, so give a teacher trained at this rate or train at "
                          f"--fps {tcfg.fps:g}")
@@ -721,11 +721,10 @@ class TeacherEnsemble(torch.nn.Module):
         return torch.stack([m(x) for m in self.members]).mean(dim=0)  # one member: its output (a mean of one)
 
 
-def load_teachers(paths: tuple[str, ...] | list[str], arm_input: str, in_dim: int,
-                  fps: float | None = None) -> TeacherEnsemble:
+def load_teachers(paths: tuple[str, ...] | list[str], arm_input: str, in_dim: int, fps: float) -> TeacherEnsemble:
     """The teacher checkpoints' networks (eval mode: no dropout, BatchNorm with its running statistics) as one
     ensemble, each checked (:func:`check_teacher`) to read the same arm input representation (``arm_input``),
-    ``in_dim`` input channels and, unless ``fps`` is None, frame rate as this run."""
+    ``in_dim`` input channels and frame rate (``fps``) as this run."""
     members = []
     for path in paths:
         teacher, tcfg = model_from_checkpoint(load_checkpoint(path))
