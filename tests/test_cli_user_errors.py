@@ -134,9 +134,9 @@ def test_clip_values_must_be_numbers_that_stay_finite_in_float32(tmp_path, capsy
     assert "text.npz: key 'arms' must hold numbers" in err and "empty.npz: no frames" in err
     assert (out / "good.npz").is_file() and not (out / "text.npz").exists()
     assert main(["convert", str(good), "--out", str(tmp_path / "x.npz"), "--fps", "-5"]) == 2
-    assert "--fps must be a frame rate of 1 to 1000 fps, got -5" in capsys.readouterr().err
+    assert "--fps must be a plausible frame rate, 1 to 1000 fps, got -5" in capsys.readouterr().err
     assert main(["convert", str(good), "--out", str(tmp_path / "x.npz"), "--fps", "5000"]) == 2
-    assert "--fps must be a frame rate of 1 to 1000 fps, got 5000" in capsys.readouterr().err
+    assert "--fps must be a plausible frame rate, 1 to 1000 fps, got 5000" in capsys.readouterr().err
 
 
 def test_run_refuses_an_empty_clip_and_the_same_sink_twice(tmp_path, capsys):

@@ -13,7 +13,7 @@ import pytest
 from b2h_robot.cli.main import main
 from b2h_robot.evaluate.dataset import collect_clips
 from b2h_robot.formats.bvh import read_bvh
-from b2h_robot.formats.clip import FPS_RANGE, Clip, ClipFormatError, load_clip, save_clip
+from b2h_robot.formats.clip import FPS_RANGE, Clip, ClipFormatError, fps_problem, load_clip, save_clip
 from b2h_robot.formats.datasets import read_csv_rows
 from b2h_robot.formats.files import read_text_file
 from b2h_robot.formats.joint_maps import load_joint_map
@@ -201,6 +201,29 @@ def test_the_ends_of_the_fps_range_are_accepted(tmp_path):
         assert read_bvh(p).fps == fps
 
 
+def test_one_rule_words_every_frame_rate_check(tmp_path, capsys):
+    from b2h_robot.train.official import check_fps as check_fps_option
+
+    assert fps_problem(1) is None and fps_problem(30.0) is None and fps_problem(np.float64(1000.0)) is None
+    for bad in (0, -30, 0.5, 1000.5, float("nan"), float("inf")):
+        assert fps_problem(bad) == f"must be a plausible frame rate, 1 to 1000 fps, got {bad:g}"
+    assert fps_problem(10**400).endswith(f"got {10**400}")  # an int too large for a float is shown, not an error
+    assert fps_problem("30") == "must be a number, got '30'" and fps_problem(True) == "must be a number, got True"
+    # a file's field and the options say the same rule, each naming its own field or option
+    rule = fps_problem(5000.0)
+    p = tmp_path / "f.npz"
+    np.savez(p, fps=np.float64(5000.0), arms=_arms())
+    with pytest.raises(ClipFormatError) as e:
+        load_clip(p)
+    assert str(e.value) == f"{p}: key 'fps' {rule}"
+    with pytest.raises(ValueError) as e:
+        check_fps_option(5000.0, "--fps")
+    assert str(e.value) == f"--fps {rule}"
+    good = save_clip(Clip(fps=30.0, arms=_arms()), tmp_path / "good.npz")
+    rc, err = _cli(["convert", str(good), "--out", str(tmp_path / "x.npz"), "--fps", "5000"], capsys)
+    assert rc == 2 and f"b2h-robot convert: --fps {rule}" in err
+
+
 def test_an_npz_at_1e300_fps_is_refused_by_convert_and_run(tmp_path, capsys):
     p = tmp_path / "fast.npz"
     np.savez(p, fps=np.float64(1e300), arms=_arms(80), hands=np.zeros((80, 2, 16, 3)))
@@ -214,9 +237,11 @@ def test_a_bvh_frame_time_outside_the_range_names_file_line_field_and_value(tmp_
     p.write_text(SMALL_BVH.replace("Frame Time: 0.04", f"Frame Time: {ft}"))
     with pytest.raises(ClipFormatError) as e:
         read_bvh(p)
-    assert str(e.value).startswith(f"{p}:18: bad Frame Time: {ft} s is {fps} fps, outside the plausible 1 to 1000 fps")
+    msg = (f"{p}:18: bad Frame Time: {ft} s; 1 / Frame Time must be a plausible frame rate, 1 to 1000 fps, got {fps} "
+           "(Frame Time 0.001 to 1 s)")
+    assert str(e.value) == msg
     rc, err = _cli(["convert", str(p), "--out", str(tmp_path / "o.npz")], capsys)
-    assert rc == 1 and f"b2h-robot convert: {p}:18: bad Frame Time: {ft} s is {fps} fps" in err
+    assert rc == 1 and f"b2h-robot convert: {msg}" in err
     assert not (tmp_path / "o.npz").exists()
 
 

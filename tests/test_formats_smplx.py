@@ -62,7 +62,8 @@ def test_split_pose_keys_and_3d_poses(tmp_path):
         ({"mocap_frame_rate": 30, "betas": np.zeros(10)}, "'poses'"),
         ({"poses": np.zeros((3, 100)), "mocap_frame_rate": 30}, "shape"),
         ({"poses": np.full((3, 165), np.nan), "mocap_frame_rate": 30}, "non-finite"),
-        ({"poses": np.zeros((3, 165)), "mocap_frame_rate": -1}, "positive"),
+        ({"poses": np.zeros((3, 165)), "mocap_frame_rate": -1},
+         "mocap_frame_rate' must be a plausible frame rate, 1 to 1000 fps, got -1"),
     ],
 )
 def test_bad_smpl_files_name_the_file_and_key(tmp_path, arrays, match):

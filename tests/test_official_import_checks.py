@@ -83,7 +83,7 @@ def test_fps_out_of_range_is_refused_before_anything_is_read(tmp_path, capsys, f
                "--out", str(tmp_path / "x.onnx"), f"--fps={fps}"])
     assert rc == 2
     line = _error_line(capsys, "import-official")
-    assert "--fps must be a frame rate of 1 to 1000 fps, got " in line, line
+    assert "--fps must be a plausible frame rate, 1 to 1000 fps, got " in line, line
     assert not (tmp_path / "x.onnx").exists()
 
 
@@ -92,8 +92,11 @@ def test_the_library_checks_fps_too(files, tmp_path):
 
     d, _ = files
     assert check_fps(30) == 30.0 and check_fps(1000.0) == 1000.0 and check_fps("25") == 25.0
-    for bad in (0.0, -1.0, float("nan"), float("inf"), True, "fast", None):
-        with pytest.raises(ValueError, match="fps must be a frame rate of 1 to 1000"):
+    for bad in (0.0, -1.0, float("nan"), float("inf"), "1e6"):
+        with pytest.raises(ValueError, match="^fps must be a plausible frame rate, 1 to 1000 fps, got "):
+            check_fps(bad)
+    for bad in (True, "fast", None):
+        with pytest.raises(ValueError, match="^fps must be a number, got "):
             check_fps(bad)
     with pytest.raises(ValueError, match="fps must be"):
         import_official(d / "ck.pth", d / "pre.npz", tmp_path / "x.onnx", fps=0.0)

@@ -69,15 +69,15 @@ def _expand(inputs: list[str]) -> list[Path]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from b2h_robot.formats.clip import FPS_RANGE, ClipFormatError, save_clip
+    from b2h_robot.formats.clip import ClipFormatError, fps_problem, save_clip
     from b2h_robot.formats.joint_maps import get_joint_map
     from b2h_robot.formats.reader import read_motion
     from b2h_robot.formats.ros2_bag import truncation_warning
     from b2h_robot.progress import progress
 
-    lo, hi = FPS_RANGE
-    if args.fps is not None and not (lo <= args.fps <= hi):  # NaN fails both
-        print(f"b2h-robot convert: --fps must be a frame rate of {lo:g} to {hi:g} fps, got {args.fps}", file=sys.stderr)
+    fps_wrong = None if args.fps is None else fps_problem(args.fps)
+    if fps_wrong is not None:
+        print(f"b2h-robot convert: --fps {fps_wrong}", file=sys.stderr)
         return 2
     jm = None
     if args.joint_map:

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from b2h_robot.formats.clip import FPS_RANGE, ClipFormatError
+from b2h_robot.formats.clip import FPS_RANGE, ClipFormatError, fps_problem
 from b2h_robot.formats.files import read_text_file
 from b2h_robot.skeleton.rotations import axis_rotation
 
@@ -301,11 +301,12 @@ def _parse_motion(lines: list[str], motion_line: int, n_channels: int, path: str
         raise ClipFormatError(f"{path}:{i + 2}: bad Frame Time: not a number: {ft_s!r}") from None
     if not math.isfinite(frame_time) or frame_time <= 0:
         raise ClipFormatError(f"{path}:{i + 2}: bad Frame Time: must be positive and finite, got {ft_s!r}")
-    lo, hi = FPS_RANGE
     fps = snap_fps(frame_time)
-    if not lo <= fps <= hi:
+    problem = fps_problem(fps)
+    if problem is not None:
+        lo, hi = FPS_RANGE
         raise ClipFormatError(
-            f"{path}:{i + 2}: bad Frame Time: {ft_s} s is {fps:g} fps, outside the plausible {lo:g} to {hi:g} fps "
+            f"{path}:{i + 2}: bad Frame Time: {ft_s} s; 1 / Frame Time {problem} "
             f"(Frame Time {1 / hi:g} to {1 / lo:g} s)"
         )
     first = i + 2  # 0-based index of the first frame line

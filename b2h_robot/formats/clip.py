@@ -80,24 +80,32 @@ class Clip:
 _RESERVED = {"fps", "arms", "hands", "meta"}
 
 
+def fps_problem(value: Any) -> str | None:
+    """What is wrong with ``value`` as a frame rate, in the words of the rule (``must be a plausible frame rate, 1 to
+    1000 fps, got 0``), to follow the name of the file's field or of the option; None for a number in
+    :data:`FPS_RANGE`.  Every frame-rate check (files, ``--fps`` options) words its refusal with it."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return f"must be a number, got {value!r}"
+    lo, hi = FPS_RANGE
+    if lo <= value <= hi:  # NaN fails both
+        return None
+    shown = f"{value:g}" if isinstance(value, float) else str(value)  # an int too large for a float is shown as is
+    return f"must be a plausible frame rate, {lo:g} to {hi:g} fps, got {shown}"
+
+
 def check_fps(value: Any, where: str, field: str = "key 'fps'") -> float:
-    """``value`` as a frame rate in :data:`FPS_RANGE`; else ClipFormatError naming ``where`` (the file), ``field``
-    (``"key 'fps'"``, ``"Frame Time"``, ...) and the value."""
+    """``value`` read from a file as a frame rate in :data:`FPS_RANGE`; else ClipFormatError naming ``where`` (the
+    file), ``field`` (``"key 'fps'"``, ``"key 'mocap_framerate'"``, ...) and the value (:func:`fps_problem`)."""
     if isinstance(value, np.ndarray) and value.size == 1:
         value = value.reshape(()).item()
     elif isinstance(value, np.generic):
         value = value.item()
     if isinstance(value, bytes):
         value = value.decode("utf-8", "replace")
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ClipFormatError(f"{where}: {field} must be a number, got {value!r}")
-    fps = float(value)
-    lo, hi = FPS_RANGE
-    if not np.isfinite(fps) or fps <= 0:
-        raise ClipFormatError(f"{where}: {field} must be a positive, finite frame rate, got {fps:g}")
-    if not lo <= fps <= hi:
-        raise ClipFormatError(f"{where}: {field} must be a plausible frame rate, {lo:g} to {hi:g} fps, got {fps:g}")
-    return fps
+    problem = fps_problem(value)
+    if problem is not None:
+        raise ClipFormatError(f"{where}: {field} {problem}")
+    return float(value)
 
 
 def save_clip(clip: Clip, path: str | Path) -> Path:

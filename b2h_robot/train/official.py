@@ -23,7 +23,7 @@ built with exactly the official key layout and shapes, not on the released weigh
 
 from __future__ import annotations
 
-import math
+import contextlib
 import sys
 from pathlib import Path
 from typing import Any
@@ -33,7 +33,7 @@ import torch
 from torch import nn
 
 from b2h_robot.formats.body2hands import ADAM_HAND_INDEX, ADAM_TRANSPOSE, N_ADAM_HAND_JOINTS
-from b2h_robot.formats.clip import FPS_RANGE, read_npz
+from b2h_robot.formats.clip import fps_problem, read_npz
 from b2h_robot.train.export import export_onnx
 from b2h_robot.train.nets import OFFICIAL_IMAGE_DIM, Generator, GeneratorConfig
 from b2h_robot.train.torch_io import load_weights_only
@@ -47,16 +47,16 @@ OFFICIAL_SPLIT = ("the authors' training split of the Body2Hands release (the of
 
 
 def check_fps(fps: Any, what: str = "fps") -> float:
-    """``fps`` as the frame rate recorded in the model: a finite number in :data:`FPS_RANGE`, else a ValueError
-    naming ``what`` (``--fps``) and the value."""
-    lo, hi = FPS_RANGE
-    try:
-        value = float(fps)
-    except (TypeError, ValueError):
-        raise ValueError(f"{what} must be a frame rate of {lo:g} to {hi:g} fps, got {fps!r}") from None
-    if isinstance(fps, bool) or not math.isfinite(value) or not lo <= value <= hi:
-        raise ValueError(f"{what} must be a frame rate of {lo:g} to {hi:g} fps, got {fps!r}")
-    return value
+    """``fps`` as the frame rate recorded in the model: a number (or a number's text, ``"25"``) in
+    :data:`~b2h_robot.formats.clip.FPS_RANGE`, else a ValueError naming ``what`` (``--fps``) and the value
+    (:func:`~b2h_robot.formats.clip.fps_problem`)."""
+    if isinstance(fps, str):
+        with contextlib.suppress(ValueError):
+            fps = float(fps)
+    problem = fps_problem(fps)
+    if problem is not None:
+        raise ValueError(f"{what} {problem}")
+    return float(fps)
 
 
 def official_training_data_record() -> dict[str, Any]:

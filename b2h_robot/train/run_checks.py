@@ -39,7 +39,7 @@ def check_options(args: argparse.Namespace) -> None:
     """A ValueError naming the option as typed and its value for the first option out of its range, of options
     that exclude each other, or of an input path that does not exist."""
     from b2h_robot.evaluate.dataset import WINDOW_FRAMES
-    from b2h_robot.formats.clip import FPS_RANGE
+    from b2h_robot.formats.clip import fps_problem
 
     conflict = train_args.argument_conflict(args)
     if conflict:
@@ -65,10 +65,10 @@ def check_options(args: argparse.Namespace) -> None:
                 "an integer >= 1 (leave it out for no limit)")
 
     def finite(option: str, v: float, low: float, high: float | None = None, *, strict_low: bool = False,
-               strict_high: bool = True, expected: str = "") -> None:
+               expected: str = "") -> None:  # in [low, high): the shares and rates below 1
         ok = math.isfinite(v) and (v > low if strict_low else v >= low)
         if high is not None:
-            ok = ok and (v < high if strict_high else v <= high)
+            ok = ok and v < high
         if not expected:
             expected = f"a finite number {'>' if strict_low else '>='} {low:g}"
         _expect(ok, option, v, expected)
@@ -76,8 +76,9 @@ def check_options(args: argparse.Namespace) -> None:
     finite("--lr", args.lr, 0.0, strict_low=True)
     finite("--adv-weight", args.adv_weight, 0.0, expected="a finite number >= 0 (0 = no adversarial term)")
     finite("--dropout", args.dropout, 0.0, 1.0, expected="a rate from 0 to below 1")
-    lo, hi = FPS_RANGE
-    finite("--fps", args.fps, lo, hi, strict_high=False, expected=f"a frame rate from {lo:g} to {hi:g}")
+    fps_wrong = fps_problem(args.fps)
+    if fps_wrong is not None:
+        raise ValueError(f"--fps {fps_wrong}")
     finite("--val-fraction", args.val_fraction, 0.0, 1.0, expected="a share from 0 to below 1")
     if args.time_budget_min is not None:
         finite("--time-budget-min", args.time_budget_min, 0.0, strict_low=True,
