@@ -345,6 +345,28 @@ def test_a_teacher_at_another_frame_rate_is_refused(corp, run16, tmp_path, capsy
     assert rc == 0, err
 
 
+def test_each_checkpoint_a_run_starts_from_is_read_once(corp, run16, tmp_path, capsys, monkeypatch):
+    """The checkpoints checked before the data is read (--init, --teacher, --resume's last.pt) are the ones the
+    trainer uses: each file is read once."""
+    from pathlib import Path
+
+    from b2h_robot.train import trainer as trainer_mod
+
+    reads: list[Path] = []
+    read = trainer_mod.load_weights_only
+    monkeypatch.setattr(trainer_mod, "load_weights_only", lambda p: reads.append(Path(p)) or read(p))
+    out = tmp_path / "ft"
+    rc, _, err = _train(capsys, "--data", corp, "--out", out, *TINY, "--init", run16 / "last.pt",
+                        "--teacher", run16 / "best.pt")  # fmt: skip
+    assert rc == 0, err
+    assert sorted(reads) == [run16 / "best.pt", run16 / "last.pt"]
+    assert "initialised from" in err
+    reads.clear()
+    rc, _, err = _train(capsys, "--data", corp, "--out", out, *TINY[2:], "--epochs", "2", "--resume")
+    assert rc == 0, err
+    assert reads == [out / "last.pt"] and "resumed from" in err
+
+
 def test_a_checkpoint_that_cannot_be_written_is_a_failure_while_running(corp, tmp_path, capsys, monkeypatch):
     """A full disk while training is exit 1 (a failure while running), not 2 (a user's mistake), in one line."""
     import torch

@@ -138,6 +138,26 @@ def test_teacher_outputs_replace_the_training_targets_and_validation_stays_on_gr
         Trainer(tiny_cfg(teacher=(str(ck),), arm_input="local6d-v1"), tiny_split(), tmp_path / "w")
 
 
+def test_a_teacher_read_before_the_trainer_gives_the_same_run(tmp_path):
+    """The CLI reads the teachers while checking them and hands them on (``teacher=``); the run is the one the
+    trainer makes reading them itself: reading a teacher draws nothing from the seeded random generator."""
+    from b2h_robot.train.trainer import load_teachers
+
+    Trainer(tiny_cfg(epochs=1), tiny_split(), tmp_path / "t").fit()
+    cfg = tiny_cfg(epochs=1, teacher=(str(tmp_path / "t" / "best.pt"),), generator=GeneratorConfig(size=8, dropout=0.0))
+    teacher = load_teachers(cfg.teacher, cfg.arm_input, cfg.generator.in_dim, cfg.fps)
+    itself = Trainer(cfg, tiny_split(), tmp_path / "a")
+    handed = Trainer(cfg, tiny_split(), tmp_path / "b", teacher=teacher)
+    np.testing.assert_array_equal(itself.train_y, handed.train_y)
+    for (k, a), b in zip(itself.gen.state_dict().items(), handed.gen.state_dict().values(), strict=True):
+        assert torch.equal(a, b), k  # the same initial weights
+    plain = Trainer(tiny_cfg(epochs=1, generator=cfg.generator), tiny_split(), tmp_path / "p")
+    assert all(torch.equal(a, b) for a, b in zip(plain.gen.state_dict().values(), itself.gen.state_dict().values(),
+                                                 strict=True))  # fmt: skip
+    with pytest.raises(ValueError, match="teacher=: an ensemble was given but the config names no teacher"):
+        Trainer(tiny_cfg(epochs=1), tiny_split(), tmp_path / "c", teacher=teacher)
+
+
 def test_an_ensemble_of_teachers_gives_the_mean_of_their_outputs_as_the_targets(tmp_path):
     teachers = []
     for seed in (0, 1):

@@ -10,6 +10,7 @@ from typing import Any
 from b2h_robot.train import args as train_args
 from b2h_robot.train.run_checks import (
     CreatedFolders,
+    StartCheckpoints,
     check_checkpoints,
     check_options,
     prepare_outputs,
@@ -55,8 +56,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         prepare_outputs(args, made)
         cfg = train_args.config_from_args(args)
-        check_checkpoints(args, cfg)
-        rc = _train(args, cfg)
+        rc = _train(args, cfg, check_checkpoints(args, cfg))
         ok = rc == 0
         return rc
     except TrainingDiverged as e:  # a failure while running, not a wrong input: exit 1
@@ -67,11 +67,11 @@ def run(args: argparse.Namespace) -> int:
             made.remove_if_empty()  # a failed run leaves no empty folder it made (its checkpoints stay)
 
 
-def _train(args: argparse.Namespace, cfg: Any) -> int:
+def _train(args: argparse.Namespace, cfg: Any, start: StartCheckpoints) -> int:
     if args.distributed or args.mmap:
         from b2h_robot.train.distributed import run_cli
 
-        return run_cli(args)
+        return run_cli(args, start)
     from b2h_robot.train.trainer import Trainer
 
     try:
@@ -79,11 +79,12 @@ def _train(args: argparse.Namespace, cfg: Any) -> int:
     except (FileNotFoundError, ValueError) as e:  # an unreadable or wrong-shaped clip, an empty split
         print(f"b2h-robot train: {e}", file=sys.stderr)
         return 2
-    trainer = Trainer(cfg, split, args.out)
+    trainer = Trainer(cfg, split, args.out, teacher=start.teacher)
     if args.resume:
-        trainer.resume(args.out / "last.pt")
+        trainer.resume(args.out / "last.pt", start.resume)
     elif args.init is not None:
-        trainer.init_from(args.init)
+        trainer.init_from(args.init, start.init)
+    del start  # the checkpoints read for the checks are not kept for the run
     n_val = 0 if trainer.val_x is None else len(trainer.val_x)
     print(f"{len(trainer.train_x)} training windows, {n_val} validation windows", file=sys.stderr)
     try:

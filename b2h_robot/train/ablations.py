@@ -138,10 +138,10 @@ class ImageFeatureTrainer(Trainer):
         finally:
             self.gen = packed
 
-    def resume(self, path: str | Path) -> None:
+    def resume(self, path: str | Path, ck: dict[str, Any] | None = None) -> None:
         packed, self.gen = self.gen, self.gen_module
         try:
-            super().resume(path)
+            super().resume(path, ck)
         finally:
             self.gen = packed
 

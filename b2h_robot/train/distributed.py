@@ -46,7 +46,7 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -56,6 +56,9 @@ from torch.nn.parallel import DistributedDataParallel as DDP
 
 from b2h_robot.evaluate.dataset import Split
 from b2h_robot.train.trainer import TrainConfig, Trainer
+
+if TYPE_CHECKING:
+    from b2h_robot.train.run_checks import StartCheckpoints
 
 __all__ = [
     "DistributedTrainer",
@@ -223,9 +226,9 @@ class DistributedTrainer(Trainer):
                              "mixed_precision": str(self.amp_dtype) if self.amp_dtype else "off"}
         return st
 
-    def resume(self, path: str | Path) -> None:
+    def resume(self, path: str | Path, ck: dict[str, Any] | None = None) -> None:
         with self._plain_modules():
-            super().resume(path)
+            super().resume(path, ck)
 
     def standardised_model(self):
         with self._plain_modules():
@@ -296,8 +299,9 @@ def checkpoint_digest(path: str | Path) -> str:
     return state_digest(ck["generator"], ck["discriminator"], ck["g_optimizer"], ck["d_optimizer"])
 
 
-def run_cli(args: Any) -> int:
-    """``b2h-robot train --distributed`` / ``--mmap`` (called by :mod:`b2h_robot.cli.train` and :func:`main`)."""
+def run_cli(args: Any, start: StartCheckpoints) -> int:
+    """``b2h-robot train --distributed`` / ``--mmap`` (called by :mod:`b2h_robot.cli.train` and :func:`main`), after
+    the checks of :mod:`b2h_robot.train.run_checks`; ``start``: the checkpoints they read (each rank its own)."""
     from b2h_robot.train.args import config_from_args, split_from_args
 
     cfg = config_from_args(args)
@@ -336,12 +340,9 @@ def run_cli(args: Any) -> int:
     else:
         split = split_from_args(args)
         trainer = DistributedTrainer(cfg, split, args.out) if distributed else Trainer(cfg, split, args.out)
-    if args.resume:
-        last = Path(args.out) / "last.pt"
-        if not last.is_file():
-            print(f"--resume: {last} does not exist", file=sys.stderr)
-            return 2
-        trainer.resume(last)
+    if args.resume:  # prepare_outputs made sure OUT/last.pt exists
+        trainer.resume(Path(args.out) / "last.pt", start.resume)
+    del start  # the checkpoints read for the checks are not kept for the run
     n_val = 0 if trainer.val_x is None else len(trainer.val_x)
     print(f"{len(trainer.train_x)} training windows, {n_val} validation windows"
           + (f", rank {trainer.rank} of {trainer.world_size} ({trainer.backend})" if distributed else ""),
@@ -392,8 +393,7 @@ def main(argv: list[str] | None = None) -> int:
     ok = False
     try:
         prepare_outputs(args, made)
-        check_checkpoints(args, config_from_args(args))
-        rc = run_cli(args)
+        rc = run_cli(args, check_checkpoints(args, config_from_args(args)))
         ok = rc == 0
         return rc
     except (ValueError, OSError) as e:

@@ -11,12 +11,16 @@ import argparse
 import math
 import os
 import sys
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from b2h_robot.common.paths import CreatedFolders
 from b2h_robot.model.generator import max_threads
 from b2h_robot.train import args as train_args
+
+if TYPE_CHECKING:
+    from b2h_robot.train.trainer import TeacherEnsemble
 
 #: What makes a folder a run folder: a new run there would replace its checkpoints and append to its log.
 RUN_FILES = ("last.pt", "best.pt", "train_log.jsonl")
@@ -184,22 +188,29 @@ def prepare_outputs(args: argparse.Namespace, made: CreatedFolders) -> None:
         made.note(top)
 
 
-def check_checkpoints(args: argparse.Namespace, cfg: Any) -> None:
-    """The checkpoints the run starts from (``--resume``'s ``last.pt``, ``--init``, ``--teacher``) fit this run's
-    network and frame rate: checked now, not after the data is read."""
-    from b2h_robot.train.trainer import (
-        TrainConfig,
-        check_init_compatible,
-        check_resumable,
-        check_teacher,
-        load_checkpoint,
-    )
+@dataclass
+class StartCheckpoints:
+    """The checkpoints a run starts from, read and checked once by :func:`check_checkpoints` and handed to the
+    trainer, which uses them instead of reading the files again."""
 
+    resume: dict[str, Any] | None = None  # --resume: OUT/last.pt
+    init: dict[str, Any] | None = None  # --init CKPT
+    teacher: TeacherEnsemble | None = None  # --teacher CKPT...: their networks, one ensemble
+
+
+def check_checkpoints(args: argparse.Namespace, cfg: Any) -> StartCheckpoints:
+    """The checkpoints the run starts from (``--resume``'s ``last.pt``, ``--init``, ``--teacher``), read once and
+    checked to fit this run's network and frame rate: now, not after the data is read."""
+    from b2h_robot.train.trainer import check_init_compatible, check_resumable, load_checkpoint, load_teachers
+
+    start = StartCheckpoints()
     if args.resume:
         last = Path(args.out) / "last.pt"
-        check_resumable(load_checkpoint(last), cfg, last)
+        start.resume = load_checkpoint(last)
+        check_resumable(start.resume, cfg, last)
     elif args.init is not None:
-        check_init_compatible(load_checkpoint(args.init), cfg, args.init)
-    for t in args.teacher or ():
-        tcfg = TrainConfig.from_dict(load_checkpoint(t)["config"])
-        check_teacher(tcfg, t, cfg.arm_input, cfg.generator.in_dim, cfg.fps)
+        start.init = load_checkpoint(args.init)
+        check_init_compatible(start.init, cfg, args.init)
+    if args.teacher:
+        start.teacher = load_teachers(args.teacher, cfg.arm_input, cfg.generator.in_dim, cfg.fps)
+    return start

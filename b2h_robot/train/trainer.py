@@ -193,7 +193,13 @@ def _log(msg: str) -> None:
 
 
 class Trainer:
-    def __init__(self, cfg: TrainConfig, split: Split, out_dir: str | Path) -> None:
+    """``teacher``: the ensemble of ``cfg.teacher``'s checkpoints, already read and checked by the caller
+    (:func:`b2h_robot.train.run_checks.check_checkpoints`, so that a file is read once); None: read here."""
+
+    def __init__(self, cfg: TrainConfig, split: Split, out_dir: str | Path, *,
+                 teacher: TeacherEnsemble | None = None) -> None:  # fmt: skip
+        if teacher is not None and not cfg.teacher:
+            raise ValueError("teacher=: an ensemble was given but the config names no teacher checkpoint (teacher=())")
         if cfg.generator.image_dim:
             raise ValueError(
                 f"generator.image_dim={cfg.generator.image_dim}: training the body + image model needs per-frame "
@@ -208,6 +214,7 @@ class Trainer:
         self.split = split
         self.device = torch.device("cpu")  # batches go here (a subclass may train on a GPU)
         self.short_x = self.short_y = None  # short windows with the teacher's outputs on them (teacher_window)
+        self._teacher = teacher
         self._prepare_data(split)
         g = cfg.generator
         if self.train_x.shape[1] != g.in_dim or self.train_y.shape[1] != g.out_dim:
@@ -244,7 +251,10 @@ class Trainer:
         train += [played_at(c, f, cfg.fps) for f in cfg.tempo for c in train]
         x, y, _ = make_windows(train, cfg.window, cfg.hop, cfg.arm_input)
         self.stats = standardisation(x, y)
-        teacher = load_teachers(cfg.teacher, cfg.arm_input, x.shape[-1], cfg.fps) if cfg.teacher else None
+        teacher = self._teacher
+        if teacher is None and cfg.teacher:
+            teacher = load_teachers(cfg.teacher, cfg.arm_input, x.shape[-1], cfg.fps)
+        self._teacher = None  # used once, here: its networks are not kept for the run
         if teacher is not None:
             y = teacher_outputs(teacher, x)
         self.train_x, self.train_y = self._standardise(x, y)
@@ -560,8 +570,11 @@ class Trainer:
         torch.save(self.state(), tmp)
         tmp.replace(path)
 
-    def resume(self, path: str | Path) -> None:
-        ck = load_checkpoint(path)
+    def resume(self, path: str | Path, ck: dict[str, Any] | None = None) -> None:
+        """Continue the run of checkpoint ``path``; ``ck``: its contents when the caller has read them already
+        (:func:`~b2h_robot.train.run_checks.check_checkpoints`), else read here."""
+        if ck is None:
+            ck = load_checkpoint(path)
         check_resumable(ck, self.cfg, path)
         self.gen.load_state_dict(ck["generator"])
         self.disc.load_state_dict(ck["discriminator"])
@@ -580,7 +593,7 @@ class Trainer:
         torch.set_rng_state(ck["torch_rng"])
         _log(f"resumed from {path} after epoch {self.epoch}")
 
-    def init_from(self, path: str | Path) -> dict[str, Any]:
+    def init_from(self, path: str | Path, ck: dict[str, Any] | None = None) -> dict[str, Any]:
         """Start this run from another run's generator and discriminator weights (fine-tuning).
 
         Unlike :meth:`resume` this is a new run: the standardisation stays the one computed from
@@ -589,9 +602,11 @@ class Trainer:
         shift), the optimisers start fresh, the epoch count, best validation loss and history start
         at zero.  The validation L1 of the initial weights on this split is logged and recorded in
         the checkpoint's data description (``init_from``) together with the source run's epochs and
-        training time, so exported metadata says where the weights came from.
+        training time, so exported metadata says where the weights came from.  ``ck``: the checkpoint's contents
+        when the caller has read them already (as :meth:`resume`), else read here.
         """
-        ck = load_checkpoint(path)
+        if ck is None:
+            ck = load_checkpoint(path)
         check_init_compatible(ck, self.cfg, path)
         self.gen.load_state_dict(exported_weights(ck))
         self.disc.load_state_dict(ck["discriminator"])
@@ -727,9 +742,9 @@ def load_teachers(paths: tuple[str, ...] | list[str], arm_input: str, in_dim: in
     ``in_dim`` input channels and frame rate (``fps``) as this run."""
     members = []
     for path in paths:
-        teacher, tcfg = model_from_checkpoint(load_checkpoint(path))
-        check_teacher(tcfg, path, arm_input, in_dim, fps)
-        members.append(teacher)
+        ck = load_checkpoint(path)
+        check_teacher(TrainConfig.from_dict(ck["config"]), path, arm_input, in_dim, fps)
+        members.append(model_from_checkpoint(ck)[0])
     return TeacherEnsemble(members).eval()
 
 
@@ -780,8 +795,12 @@ def exported_weights(ck: dict[str, Any]) -> dict[str, Any]:
 
 
 def model_from_checkpoint(ck: dict[str, Any]) -> tuple[StandardisedGenerator, TrainConfig]:
+    """The checkpoint's network (its exported weights) and config.  Building it draws nothing from torch's global
+    random generator (the weights are the checkpoint's), so reading a teacher before or after a run seeds it leaves
+    the run's own initial weights the same."""
     cfg = TrainConfig.from_dict(ck["config"])
-    gen = Generator(cfg.generator)
+    with torch.random.fork_rng(devices=[]):
+        gen = Generator(cfg.generator)
     gen.load_state_dict(exported_weights(ck))
     s = ck["stats"]
     return StandardisedGenerator(gen, s["mean_x"], s["std_x"], s["mean_y"], s["std_y"]).eval(), cfg
