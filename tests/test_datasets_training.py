@@ -97,6 +97,17 @@ def test_train_cli_mmap_on_a_dataset_root(tmp_path, capsys):
     assert json.loads((out / "split.json").read_text())["datasets"][0]["split"].startswith("held-out subjects")
 
 
+def test_a_dataset_root_given_twice_is_read_once_by_the_mmap_path(tmp_path, capsys):
+    """Dataset roots and --mmap do not read through collect_clips: the --data paths are made unique before."""
+    trees.write_amass(tmp_path / "amass")
+    out = tmp_path / "run"
+    root = tmp_path / "amass"
+    assert main(["train", "--mmap", "--data", str(root), str(root), "--out", str(out), *TINY]) == 0
+    err = capsys.readouterr().err
+    assert f"note: --data names the same data more than once; read once, dropped: {root} (given twice)" in err
+    assert len(json.loads((out / "split.json").read_text())["datasets"]) == 1
+
+
 def test_train_refuses_missing_or_unreadable_data_in_one_line(tmp_path, capsys):
     """A user's wrong path or bad file: exit 2 and a message naming it, not a traceback."""
     out = tmp_path / "run"

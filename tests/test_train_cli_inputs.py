@@ -126,12 +126,49 @@ def test_repeated_and_overlapping_data_paths_are_read_once(corp, tmp_path, capsy
     assert not set(ck["data"]["train"]["groups"]) & set(ck["data"]["val"]["groups"])
 
 
-def test_collect_clips_reads_a_file_reached_twice_once(corp, capsys):
+def test_collect_clips_reads_a_file_reached_twice_once(corp, tmp_path, capsys):
     clip = corp / "speaker_01" / "clip_000.npz"
-    got = collect_clips([corp, clip, corp / "speaker_01"])
+    got = collect_clips([corp, clip, corp / "speaker_01"], what="--data")
     assert len(got) == 3 and len({c.name for c in got}) == 3
     err = capsys.readouterr().err
-    assert "note: 2 motion file(s) named more than once" in err and str(clip) in err
+    assert err.count("note:") == 1, err
+    assert (f"note: --data names the same data more than once; read once, dropped: {clip} (inside {corp}), "
+            f"{corp / 'speaker_01'} (inside {corp})") in err
+    # a file reached through a link from another given folder: the same file, read once
+    links = tmp_path / "links"
+    links.mkdir()
+    (links / "again.npz").symlink_to(clip)
+    got = collect_clips([corp, links])
+    assert len(got) == 3
+    err = capsys.readouterr().err
+    assert f"note: the list of paths names the same data more than once; read once, dropped: {links / 'again.npz'} " \
+           f"(the same as {clip})" in err
+
+
+def test_drop_repeated_paths_names_why_each_is_dropped(corp, tmp_path):
+    from b2h_robot.common.paths import drop_repeated_paths
+
+    inner = corp / "speaker_00"
+    kept, dropped = drop_repeated_paths([inner, str(corp), corp / "speaker_00" / ".." / "speaker_00", corp,
+                                         tmp_path / "missing", tmp_path / "missing"])  # fmt: skip
+    assert kept == [str(corp), tmp_path / "missing"]  # as given, in order; a folder given later still holds inner
+    assert dropped == [f"{inner} (inside {corp})", f"{corp / 'speaker_00' / '..' / 'speaker_00'} (inside {corp})",
+                       f"{corp} (given twice)", f"{tmp_path / 'missing'} (given twice)"]
+    assert drop_repeated_paths([corp / "speaker_00", corp / "speaker_01"]) == ([corp / "speaker_00",
+                                                                              corp / "speaker_01"], [])
+    link = tmp_path / "corp_link"
+    link.symlink_to(corp, target_is_directory=True)
+    assert drop_repeated_paths([corp, link]) == ([corp], [f"{link} (the same as {corp})"])
+
+
+def test_one_note_names_at_most_five_dropped_paths(capsys):
+    from b2h_robot.common.paths import note_repeated_paths
+
+    note_repeated_paths([], "--data")
+    assert capsys.readouterr().err == ""
+    note_repeated_paths([f"p{i} (given twice)" for i in range(7)], "--data")
+    assert capsys.readouterr().err == ("note: --data names the same data more than once; read once, dropped: "
+                                       + ", ".join(f"p{i} (given twice)" for i in range(5)) + " and 2 more\n")
 
 
 # -- 3. output paths checked first ---------------------------------------------------------------------------------

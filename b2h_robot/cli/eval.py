@@ -91,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"model {gen.path}: licence of its training data: {line}", file=sys.stderr)
     clips, part = _dataset_clips(args, args.data, gen.fps, args.part)
     if clips is None:
-        clips = collect_clips(args.data)
+        clips = collect_clips(args.data, what="--data")
         for c in clips:
             c.clip = resample_clip(c.clip, gen.fps)
     predictors = {"model": PlannedPredictor(gen)}
@@ -106,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
     if args.train_data:
         train, _ = _dataset_clips(args, args.train_data, gen.fps, "train")
         if train is None:
-            train = collect_clips(args.train_data)
+            train = collect_clips(args.train_data, what="--train-data")
             for c in train:
                 c.clip = resample_clip(c.clip, gen.fps)
         names = {c.name for c in train}

@@ -1,15 +1,57 @@
 """Output paths checked before the work that fills them: a recording, a metrics file or a calibration that cannot
-be written is refused when the node starts, not lost when it stops; and output folders that a failed run leaves
-as it found them (the folders it made are removed again while they are empty)."""
+be written is refused when the node starts, not lost when it stops; output folders that a failed run leaves
+as it found them (the folders it made are removed again while they are empty); and input paths that name the same
+data twice, read once."""
 
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator
+import sys
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
+from typing import TypeVar
 
-__all__ = ["CreatedFolders", "check_output_path", "output_folder"]
+__all__ = ["CreatedFolders", "check_output_path", "drop_repeated_paths", "note_repeated_paths", "output_folder"]
+
+P = TypeVar("P", str, Path)
+
+
+def drop_repeated_paths(paths: Sequence[P]) -> tuple[list[P], list[str]]:
+    """``paths`` without those whose data another one names already, by resolved path: the same file or folder as an
+    earlier path, or a path inside another given folder; and what was dropped and why, in order (``a (given
+    twice)``, ``./a (the same as a)``, ``a/b (inside a)``).  Read twice, one clip could land in training and
+    validation."""
+    resolved = [Path(p).resolve() for p in paths]
+    folders: dict[Path, P] = {}
+    for p, r in zip(paths, resolved, strict=True):
+        if r.is_dir():
+            folders.setdefault(r, p)
+    first: dict[Path, P] = {}
+    kept: list[P] = []
+    dropped: list[str] = []
+    for p, r in zip(paths, resolved, strict=True):
+        same = first.get(r)
+        if same is not None:
+            dropped.append(f"{p} (given twice)" if str(p) == str(same) else f"{p} (the same as {same})")
+            continue
+        outer = next((folders[q] for q in reversed(r.parents) if q in folders), None)  # the outermost
+        if outer is not None:
+            dropped.append(f"{p} (inside {outer})")
+            continue
+        first[r] = p
+        kept.append(p)
+    return kept, dropped
+
+
+def note_repeated_paths(dropped: Sequence[str], what: str, *, most: int = 5) -> None:
+    """One note line on stderr naming the paths :func:`drop_repeated_paths` dropped from ``what`` (the option,
+    ``--data``), the first ``most`` of them and a count of the rest; nothing when none was dropped."""
+    if not dropped:
+        return
+    shown = ", ".join(dropped[:most]) + (f" and {len(dropped) - most} more" if len(dropped) > most else "")
+    print(f"note: {what} names the same data more than once; read once, dropped: {shown}", file=sys.stderr,
+          flush=True)
 
 
 def check_output_path(path: str | Path, what: str) -> Path:

@@ -10,13 +10,13 @@ both sides.
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from b2h_robot.common.paths import drop_repeated_paths, note_repeated_paths
 from b2h_robot.formats.body2hands import body2hands_dirs
 from b2h_robot.formats.clip import Clip, ClipFormatError, load_clip
 from b2h_robot.skeleton import arm_input
@@ -74,52 +74,46 @@ def _group_of(clip: Clip, name: str) -> str:
     return name
 
 
-def collect_clips(paths: Iterable[str | Path], *, require_hands: bool = True) -> list[NamedClip]:
+def collect_clips(paths: Iterable[str | Path], *, require_hands: bool = True,
+                  what: str = "the list of paths") -> list[NamedClip]:  # fmt: skip
     """Read every clip under ``paths`` (files or folders); errors name the file.
 
-    A file (or Body2Hands folder) reached twice, through a path given twice or overlapping paths (a folder and
-    a file or folder in it), is read once, and one note line on stderr says which were dropped: the same clip
-    twice could otherwise fall on both sides of a split."""
+    A file (or Body2Hands folder) reached twice, through a path given twice, overlapping paths (a folder and a
+    file or folder in it) or links to one file, is read once (:func:`~b2h_robot.common.paths.drop_repeated_paths`),
+    and one note line on stderr names ``what`` (the option, ``--data``) and the ones dropped: the same clip twice
+    could otherwise fall on both sides of a split."""
     paths = list(paths)
-    out: list[NamedClip] = []
-    seen: set[Path] = set()
-    repeated: list[str] = []
-
-    def first_time(p: Path) -> bool:
-        key = p.resolve()
-        if key in seen:
-            repeated.append(str(p))
-            return False
-        seen.add(key)
-        return True
-
-    for raw in paths:
-        p = Path(raw)
+    given, dropped = drop_repeated_paths([Path(p) for p in paths])
+    units: list[Path] = []  # the files and Body2Hands take folders under the paths, each read as one
+    takes: set[Path] = set()
+    for p in given:
         if not p.exists():
             raise FileNotFoundError(f"{p}: no such file or folder")
         if p.is_dir():
             b2h = body2hands_dirs(p)
             if b2h:
-                out += _read_body2hands([d for d in b2h if first_time(d)])
+                units += b2h
+                takes.update(b2h)
                 continue
             files = sorted(f for f in p.rglob("*") if f.is_file() and f.suffix.lower() in _MOTION_SUFFIXES)
             if not files:
                 raise ClipFormatError(f"{p}: folder holds no motion files ({', '.join(_MOTION_SUFFIXES)})")
         else:
             files = [p]
-        for f in files:
-            if f.name.endswith(".tmp.npz") or not first_time(f):
-                continue
-            clips = _read_file(f)
-            for i, c in enumerate(clips):
-                name = str(f) if len(clips) == 1 else f"{f}#{i}"
-                if require_hands and c.hands is None:
-                    raise ClipFormatError(f"{name}: clip has no 'hands' (needed for training and evaluation)")
-                out.append(NamedClip(name=name, group=_group_of(c, name), clip=c))
-    if repeated:
-        shown = ", ".join(repeated[:3]) + (f" and {len(repeated) - 3} more" if len(repeated) > 3 else "")
-        print(f"note: {len(repeated)} motion file(s) named more than once (the same path twice, or a folder and "
-              f"a path inside it) read once; dropped the duplicates: {shown}", file=sys.stderr, flush=True)
+        units += [f for f in files if not f.name.endswith(".tmp.npz")]
+    units, reached_twice = drop_repeated_paths(units)  # a file under two given folders through a link
+    note_repeated_paths(dropped + reached_twice, what)
+    out: list[NamedClip] = []
+    for u in units:
+        if u in takes:
+            out += _read_body2hands([u])
+            continue
+        clips = _read_file(u)
+        for i, c in enumerate(clips):
+            name = str(u) if len(clips) == 1 else f"{u}#{i}"
+            if require_hands and c.hands is None:
+                raise ClipFormatError(f"{name}: clip has no 'hands' (needed for training and evaluation)")
+            out.append(NamedClip(name=name, group=_group_of(c, name), clip=c))
     if not out:
         raise ClipFormatError(f"no clips found under {[str(p) for p in paths]}")
     return out

@@ -134,7 +134,7 @@ def split_from_args(args: argparse.Namespace):
     split = dataset_split_from_args(args)  # BEAT2, ZeroEGGS, GENEA, AMASS, Body2Hands roots
     if split is not None:
         return split
-    clips = collect_clips(args.data)
+    clips = collect_clips(args.data, what="--data")
     for c in clips:
         c.clip = resample_clip(c.clip, args.fps)
     split = split_clips(clips, val_fraction=args.val_fraction, test_groups=args.test_speakers,

@@ -10,12 +10,11 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from b2h_robot.common.paths import CreatedFolders
+from b2h_robot.common.paths import CreatedFolders, drop_repeated_paths, note_repeated_paths
 from b2h_robot.model.generator import max_threads
 from b2h_robot.train import args as train_args
 
@@ -129,25 +128,12 @@ def check_options(args: argparse.Namespace) -> None:
 
 def unique_data_paths(paths: list[str]) -> list[str]:
     """``--data`` without the paths given twice or inside another given folder (their clips would be read twice,
-    and one clip could land in training and validation); a note line names the ones dropped."""
-    resolved = [(p, Path(p).resolve()) for p in paths]
-    kept: list[tuple[str, Path]] = []
-    dropped = []
-    for i, (p, r) in enumerate(resolved):
-        same = next((q for q, rq in kept if rq == r), None)
-        if same is not None:
-            dropped.append(f"{p} (given twice)" if p == same else f"{p} (the same as {same})")
-            continue
-        outer = next((q for j, (q, rq) in enumerate(resolved) if j != i and rq != r and rq.is_dir()
-                      and r.is_relative_to(rq)), None)  # fmt: skip
-        if outer is not None:
-            dropped.append(f"{p} (inside {outer})")
-            continue
-        kept.append((p, r))
-    if dropped:
-        print(f"note: --data names the same data more than once; read once, dropped: {', '.join(dropped)}",
-              file=sys.stderr)
-    return [p for p, _ in kept]
+    and one clip could land in training and validation); a note line names the ones dropped.  Made here, before
+    the data is read, because dataset roots and ``--mmap`` read their paths without :func:`collect_clips
+    <b2h_robot.evaluate.dataset.collect_clips>` (which drops the same repeats of the clip paths it reads)."""
+    kept, dropped = drop_repeated_paths(paths)
+    note_repeated_paths(dropped, "--data")
+    return kept
 
 
 def prepare_outputs(args: argparse.Namespace, made: CreatedFolders) -> None:
