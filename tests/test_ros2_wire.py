@@ -11,43 +11,11 @@ import pytest
 pytest.importorskip("cyclonedds", reason="ROS 2 tests need the ros2 extra: pip install 'b2h-robot[ros2]'")
 
 from b2h_robot.common.uri import UriError  # noqa: E402
+from b2h_robot.formats.ros2_cdr import CdrWriter  # noqa: E402 - the CDR rules, written out (tests/test_ros2_cdr.py)
 from b2h_robot.ros2 import names  # noqa: E402
 from b2h_robot.ros2.dds_config import loopback_config_xml, unicast_config_xml  # noqa: E402
 from b2h_robot.ros2.msgs import JointState, Time, discovery_types, joint_state, time_from_s, time_to_s  # noqa: E402
 from b2h_robot.ros2.qos import PROFILES, dds_qos, qos_profile  # noqa: E402
-
-
-class CdrWriter:
-    """Plain CDR (XCDR1), little endian: alignment is relative to the first byte after the
-    4-byte encapsulation header, primitives align to their size, strings are uint32 length
-    (including the NUL) + bytes + NUL, sequences are a uint32 count then the elements."""
-
-    def __init__(self) -> None:
-        self.body = bytearray()
-
-    def align(self, n: int) -> None:
-        while len(self.body) % n:
-            self.body += b"\x00"
-
-    def i32(self, v: int) -> None:
-        self.align(4)
-        self.body += struct.pack("<i", v)
-
-    def u32(self, v: int) -> None:
-        self.align(4)
-        self.body += struct.pack("<I", v)
-
-    def f64(self, v: float) -> None:
-        self.align(8)
-        self.body += struct.pack("<d", v)
-
-    def string(self, s: str) -> None:
-        raw = s.encode("utf-8") + b"\x00"
-        self.u32(len(raw))
-        self.body += raw
-
-    def bytes(self) -> bytes:
-        return b"\x00\x01\x00\x00" + bytes(self.body)  # CDR_LE encapsulation, options 0
 
 
 def expected_joint_state(sec, nanosec, frame_id, names_, position, velocity=(), effort=()) -> bytes:

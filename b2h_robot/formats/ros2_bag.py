@@ -1,8 +1,9 @@
 """Recordings as MCAP files of ROS 2 messages (profile ``ros2``, message encoding ``cdr``, schemas ``ros2msg``).
 
 Foxglove opens these files directly and ``ros2 bag info / play`` reads them (rosbag2's MCAP storage plugin);
-they are written with the ``mcap`` and ``mcap-ros2-support`` libraries (extra ``mcap``) by the recorder
-(``record:PATH.mcap``, :mod:`b2h_robot.sinks.record_mcap`) and read back here (``replay:PATH.mcap``).
+they are written by the recorder (``record:PATH.mcap``, :mod:`b2h_robot.sinks.record_mcap`: the ``mcap`` library,
+extra ``mcap``, with the messages CDR-encoded by :mod:`.ros2_cdr`) and read back here (``replay:PATH.mcap``, with
+``mcap-ros2-support``'s decoder).
 
 Topics (one message per node tick unless said otherwise; every stamp is the same instant):
 
@@ -151,20 +152,32 @@ FRAME_TREE = _build_tree()
 _ROOT_QUAT = np.array([np.sin(np.pi / 4), 0.0, 0.0, np.cos(np.pi / 4)])
 
 
+def _frame_rotation_index(tree: FrameTree) -> np.ndarray:
+    """Per frame of ``tree``, its row in :func:`frame_quaternions`' stack: the 6 arm joints, the 2 x 16 hand
+    joints, the identity (``none``) and the world-to-body turn (``root``)."""
+    n_arm, n_hand = len(ARM_JOINTS), len(HAND_JOINTS)
+    row = {"none": n_arm + 2 * n_hand, "root": n_arm + 2 * n_hand + 1}
+    idx = []
+    for s in tree.sources:
+        if s[0] == "arm":
+            idx.append(s[1])
+        elif s[0] == "hand":
+            idx.append(n_arm + n_hand * s[1] + s[2])
+        else:
+            idx.append(row[s[0]])
+    return np.asarray(idx)
+
+
+_ROTATION_INDEX = _frame_rotation_index(FRAME_TREE)
+_FIXED_ROTATIONS = np.stack([np.array([0.0, 0.0, 0.0, 1.0]), _ROOT_QUAT])
+
+
 def frame_quaternions(arms_aa: np.ndarray, hands_aa: np.ndarray) -> np.ndarray:
     """(n_frames_in_tree, 4) quaternions (x, y, z, w) of every frame of :data:`FRAME_TREE` for one pose."""
     arms_q = aa_to_quat(np.asarray(arms_aa, dtype=np.float64))
     hands_q = aa_to_quat(np.asarray(hands_aa, dtype=np.float64))
-    out = np.zeros((len(FRAME_TREE.children), 4))
-    out[:, 3] = 1.0
-    for k, s in enumerate(FRAME_TREE.sources):
-        if s[0] == "arm":
-            out[k] = arms_q[s[1]]
-        elif s[0] == "hand":
-            out[k] = hands_q[s[1], s[2]]
-        elif s[0] == "root":
-            out[k] = _ROOT_QUAT
-    return out
+    stack = np.concatenate([arms_q.reshape(-1, 4), hands_q.reshape(-1, 4), _FIXED_ROTATIONS])
+    return stack[_ROTATION_INDEX]
 
 
 def tf_message(arms_aa: np.ndarray, hands_aa: np.ndarray, t_ns: int) -> dict[str, Any]:

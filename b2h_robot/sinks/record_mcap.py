@@ -1,7 +1,9 @@
 """``record:PATH.mcap[?hands=...]``: every node frame as ROS 2 messages in an MCAP file (Foxglove, ros2 bag).
 
-Topics, frames and message types: :mod:`b2h_robot.formats.ros2_bag`.  Messages are CDR-encoded by
-``mcap-ros2-support`` (its ``Writer``: profile ``ros2``, ``ros2msg`` schemas, zstd-compressed chunks).  Stamps
+Topics, frames and message types: :mod:`b2h_robot.formats.ros2_bag`.  The file is written by ``mcap``'s ``Writer``
+(profile ``ros2``, ``ros2msg`` schemas, ``cdr`` channels, zstd-compressed chunks); the messages are CDR-encoded by
+:mod:`b2h_robot.formats.ros2_cdr` (the same bytes as ``mcap-ros2-support``'s encoder, whose per-field Python
+calls cost about 1 ms a tick for the ``/tf`` tree).  Stamps
 and log times are the wall clock when the node opened the sink plus the frame's node time ``t_s``, so a
 recording plays at the speed it was made.  The robot hands recorded are those the node retargets for any
 sink, plus the ``hands=`` list (as the ``.npz`` recorder does).  The file is finished (summary, index) on
@@ -15,20 +17,20 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from b2h_robot.common.paths import check_output_path
 from b2h_robot.formats import ros2_bag as bag
+from b2h_robot.formats import ros2_cdr as cdr
 from b2h_robot.sinks.base import NodeFrame, Sink
 
 METRICS_EVERY_S = 1.0
+_TF = cdr.TfEncoder(bag.FRAME_TREE.parents, bag.FRAME_TREE.children, bag.FRAME_TREE.translations_m)
 _LEVEL = {"ok": 0, "warmup": 1, "resuming": 1, "stalled": 2}  # DiagnosticStatus OK / WARN / ERROR
 
 
 def available() -> bool:
-    """Whether the mcap libraries (extra ``mcap``) are installed."""
+    """Whether the mcap library the recorder writes with (extra ``mcap``) is installed."""
     try:
-        import mcap_ros2.writer  # noqa: F401
+        import mcap.writer  # noqa: F401
     except ImportError:
         return False
     return True
@@ -64,7 +66,9 @@ class McapRecordSink(Sink):
         self.fps = float(fps)
         self._writer = None
         self._file = None
-        self._schemas: dict[str, Any] = {}
+        self._schemas: dict[str, int] = {}  # datatype -> schema id
+        self._channels: dict[str, int] = {}  # topic -> channel id
+        self._cdr_encoding = "cdr"
         self._t0_ns = 0
         self._node_metrics: Callable[[], dict[str, Any]] | None = None
         self._next_metrics_t_s = 0.0
@@ -84,19 +88,26 @@ class McapRecordSink(Sink):
         if self._writer is not None:
             return
         try:
-            from mcap_ros2.writer import Writer
+            from mcap.well_known import MessageEncoding, SchemaEncoding
+            from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
         except ImportError as e:
             raise ImportError(f"record:{self.path}: MCAP recordings need the mcap libraries: {bag.EXTRA_HINT}") from e
         check_output_path(self.path, self.name)
         self._file = self.path.open("wb")
-        self._writer = Writer(self._file, chunk_size=CHUNK_BYTES)
+        self._writer = Writer(self._file, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD)
+        self._writer.start(profile="ros2", library=f"{LIBRARY_IDENTIFIER}; b2h-robot record sink")
         for dt in (bag.TF_MESSAGE, bag.JOINT_STATE, bag.DIAGNOSTIC_ARRAY):
-            self._schemas[dt] = self._writer.register_msgdef(dt, bag.msgdef(dt))
+            self._schemas[dt] = self._writer.register_schema(dt, SchemaEncoding.ROS2, bag.msgdef(dt).encode())
+        self._cdr_encoding = MessageEncoding.CDR
         self._writer.add_metadata(bag.METADATA_NAME, {"fps": f"{self.fps:g}", "writer": "b2h-robot record sink"})
         self._t0_ns = time.time_ns()
 
-    def _put(self, topic: str, datatype: str, msg: dict[str, Any], t_ns: int, seq: int) -> None:
-        self._writer.write_message(topic, self._schemas[datatype], msg, log_time=t_ns, publish_time=t_ns, sequence=seq)
+    def _put(self, topic: str, datatype: str, data: bytes, t_ns: int, seq: int) -> None:
+        channel = self._channels.get(topic)
+        if channel is None:
+            channel = self._channels[topic] = self._writer.register_channel(topic, self._cdr_encoding,
+                                                                            self._schemas[datatype])  # fmt: skip
+        self._writer.add_message(channel, log_time=t_ns, data=data, publish_time=t_ns, sequence=seq)
         self._n["messages"] += 1
 
     def write(self, frame: NodeFrame) -> None:
@@ -108,17 +119,11 @@ class McapRecordSink(Sink):
         t_ns = max(t_ns, self._last_t_ns)
         self._last_t_ns = t_ns
         seq = int(frame.seq)
-        self._put(bag.TOPIC_TF, bag.TF_MESSAGE, bag.tf_message(frame.arms_aa, frame.hands_aa, t_ns), t_ns, seq)
-        st = bag.stamp(t_ns)
+        q = bag.frame_quaternions(frame.arms_aa, frame.hands_aa)
+        self._put(bag.TOPIC_TF, bag.TF_MESSAGE, _TF.encode(q, t_ns), t_ns, seq)
         for hand, cmd in frame.robot.items():
             self._hands_seen.add(hand)
-            js = {
-                "header": {"stamp": st, "frame_id": ""},
-                "name": list(cmd.joint_names),
-                "position": np.asarray(cmd.q_rad, dtype=np.float64).tolist(),
-                "velocity": [],
-                "effort": [],
-            }
+            js = cdr.joint_state(t_ns, cmd.joint_names, cmd.q_rad)
             self._put(bag.joint_state_topic(hand), bag.JOINT_STATE, js, t_ns, seq)
         status = [
             {
@@ -132,8 +137,7 @@ class McapRecordSink(Sink):
         if self._node_metrics is not None and frame.t_s >= self._next_metrics_t_s:
             self._next_metrics_t_s = frame.t_s + METRICS_EVERY_S
             status.append(self._metrics_status())
-        self._put(bag.TOPIC_METRICS, bag.DIAGNOSTIC_ARRAY, {"header": {"stamp": st, "frame_id": ""}, "status": status},
-                  t_ns, seq)  # fmt: skip
+        self._put(bag.TOPIC_METRICS, bag.DIAGNOSTIC_ARRAY, cdr.diagnostic_array(t_ns, status), t_ns, seq)
         self._n["frames"] += 1
 
     def _metrics_status(self) -> dict[str, Any]:
@@ -149,8 +153,7 @@ class McapRecordSink(Sink):
             return
         try:
             if self._node_metrics is not None and self._n["frames"]:
-                st = bag.stamp(self._last_t_ns)
-                msg = {"header": {"stamp": st, "frame_id": ""}, "status": [self._metrics_status()]}
+                msg = cdr.diagnostic_array(self._last_t_ns, [self._metrics_status()])
                 self._put(bag.TOPIC_METRICS, bag.DIAGNOSTIC_ARRAY, msg, self._last_t_ns, self._n["frames"])
             self._writer.finish()
         finally:
