@@ -7,6 +7,7 @@ from __future__ import annotations
 import pickle
 import re
 
+import dataset_trees as trees
 import numpy as np
 import pytest
 
@@ -264,7 +265,7 @@ def test_a_folder_with_no_motion_file_says_what_is_accepted(tmp_path, capsys):
     assert err.count("\n") <= 2  # the line and the traceback hint
 
 
-def test_a_folder_of_motion_files_or_of_takes_says_give_one(tmp_path):
+def test_a_folder_of_motion_files_or_of_takes_says_give_one(tmp_path, capsys):
     d = tmp_path / "mocap"
     d.mkdir()
     (d / "a.bvh").write_text(SMALL_BVH)
@@ -278,6 +279,17 @@ def test_a_folder_of_motion_files_or_of_takes_says_give_one(tmp_path):
     np.save(take / "full_bodies2.npy", np.zeros((1, 64, 36)))
     with pytest.raises(ClipFormatError, match=r"video_data: a folder of 1 Body2Hands takes, not one take; give one"):
         read_motion(root)
+    # the message only lists the takes: a bad one beside a good one is named, not checked, and nothing is printed
+    trees.write_body2hands(tmp_path / "both", speakers=("good",))
+    both = tmp_path / "both" / "video_data"
+    (both / "bad" / "train").mkdir(parents=True)
+    (both / "bad" / "train" / "full_bodies2.npy").write_bytes(b"")
+    capsys.readouterr()
+    with pytest.raises(ClipFormatError) as e:
+        read_motion(both)
+    assert str(e.value) == (f"{both}: a folder of 2 Body2Hands takes, not one take; give one of them "
+                            f"({both / 'bad' / 'train'}, {both / 'good' / 'train'})")
+    assert capsys.readouterr().err == ""
     with pytest.raises(ClipFormatError, match=r"full_hands2\.npy: file not found \(a Body2Hands take folder holds "
                        r"full_bodies2\.npy and full_hands2\.npy\)"):  # fmt: skip
         read_motion(take)

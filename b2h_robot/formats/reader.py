@@ -82,10 +82,11 @@ ACCEPTED_FOLDER = (
 
 
 def _folder_without_motion(folder: Path) -> str:
-    """Why ``folder`` cannot be read as one motion clip, naming what it holds when that helps."""
-    from b2h_robot.formats.body2hands import body2hands_dirs
+    """Why ``folder`` cannot be read as one motion clip, naming what it holds when that helps.  Only lists: the takes
+    are named unchecked (checking them is the reader's, when one is given) and nothing is printed."""
+    from b2h_robot.formats.body2hands import body2hands_candidates
 
-    nested = body2hands_dirs(folder)
+    nested = body2hands_candidates(folder)
     if nested:
         shown = ", ".join(str(d) for d in nested[:3]) + (", ..." if len(nested) > 3 else "")
         return f"{folder}: a folder of {len(nested)} Body2Hands takes, not one take; give one of them ({shown})"
