@@ -106,9 +106,19 @@ def test_a_bad_model_output_names_the_model_and_says_output(broken, kind, words)
         g.predict(np.where(np.arange(arms.size).reshape(arms.shape) == 5, np.nan, arms))
 
 
+def test_max_threads_is_the_cpus_this_process_may_use(monkeypatch):
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {3}, raising=False)  # a 1-CPU affinity mask
+    monkeypatch.setattr(os, "cpu_count", lambda: 8)
+    assert max_threads() == 1
+    monkeypatch.delattr(os, "sched_getaffinity")  # macOS, Windows: no affinity call
+    assert max_threads() == 8
+    monkeypatch.setattr(os, "cpu_count", lambda: None)  # the count is unknown
+    assert max_threads() == 1
+
+
 def test_threads_are_at_most_the_cpu_count(tmp_path, capsys):
-    n = os.cpu_count() or 1
-    assert max_threads() == n
+    n = max_threads()
+    assert 1 <= n <= (os.cpu_count() or 1)
     assert HandGenerator("small", intra_op_threads=n).window_frames > 0  # the limit itself is fine, and 0 (auto)
     assert HandGenerator("small", intra_op_threads=0).window_frames > 0
     for bad in (n + 1, 100000, -1, 1.5, True):

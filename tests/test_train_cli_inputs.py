@@ -14,6 +14,7 @@ pytest.importorskip("onnx")
 
 from b2h_robot.cli.main import main  # noqa: E402
 from b2h_robot.evaluate.dataset import collect_clips, resample_clip  # noqa: E402
+from b2h_robot.model.generator import max_threads  # noqa: E402
 from b2h_robot.train.trainer import Trainer, TrainingDiverged, load_checkpoint  # noqa: E402
 
 TINY = ["--epochs", "1", "--max-steps-per-epoch", "2", "--size", "16", "--threads", "1", "--batch-size", "4"]
@@ -277,7 +278,8 @@ BAD_OPTIONS = [
     (["--time-budget-min", "0"], "--time-budget-min 0: expected a finite number of minutes > 0"),
     (["--time-budget-min", "nan"], "--time-budget-min nan"),
     (["--threads", "0"], "--threads 0: expected an integer from 1"),
-    (["--threads", str((os.cpu_count() or 1) + 1)], f"--threads {(os.cpu_count() or 1) + 1}: expected an integer"),
+    (["--threads", str(max_threads() + 1)], f"--threads {max_threads() + 1}: expected an integer from 1 to "
+                                             f"{max_threads()}"),
     (["--adv-every", "-1"], "--adv-every -1: expected an integer >= 0"),
     (["--adv-weight", "nan"], "--adv-weight nan: expected a finite number >= 0"),
     (["--adv-weight", "-1"], "--adv-weight -1"),
@@ -299,6 +301,13 @@ def test_out_of_range_options_are_refused_naming_the_option(corp, tmp_path, caps
     out = tmp_path / "r"
     rc, _, err = _train(capsys, "--data", corp, "--out", out, *TINY, *extra)
     _refused_up_front(rc, err, words, out=out)
+
+
+def test_threads_are_bounded_by_the_cpus_this_process_may_use(corp, tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0}, raising=False)  # a container pinned to 1 CPU
+    out = tmp_path / "r"
+    rc, _, err = _train(capsys, "--data", corp, "--out", out, *TINY[:6], "--threads", "2")
+    _refused_up_front(rc, err, "--threads 2: expected an integer from 1 to 1 (this machine's CPUs)", out=out)
 
 
 def test_resample_refuses_a_rate_that_is_not_positive(corp):

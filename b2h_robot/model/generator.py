@@ -62,8 +62,13 @@ def model_path(spec: str | Path | None) -> Path:
 
 
 def max_threads() -> int:
-    """The most onnxruntime intra-op threads a generator may run: this machine's CPU count (``os.cpu_count()``).
-    More threads than CPUs only compete for them (and a mistyped 100000 would have onnxruntime create them all)."""
+    """The most onnxruntime intra-op threads a generator may run (and training threads): the CPUs this process may
+    run on, ``len(os.sched_getaffinity(0))`` (a container's or a board's CPU set can be fewer than the machine's
+    ``os.cpu_count()``), or ``os.cpu_count()`` where the OS has no affinity call (macOS, Windows).  More threads
+    than CPUs only compete for them (and a mistyped 100000 would have onnxruntime create them all)."""
+    affinity = getattr(os, "sched_getaffinity", None)
+    if affinity is not None:
+        return len(affinity(0)) or 1
     return os.cpu_count() or 1
 
 
