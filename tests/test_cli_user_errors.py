@@ -109,6 +109,17 @@ def test_bad_files_and_values_are_one_line_and_exit_2(tmp_path, capsys, monkeypa
         main(["info", "--model", str(garbage)])
 
 
+def test_a_user_error_ends_with_the_traceback_hint_the_docs_explain(capsys):
+    from pathlib import Path
+
+    assert main(["hw", "ping", "--port", "/dev/ttyNOPE"]) == 2
+    err = capsys.readouterr().err.splitlines()
+    hint = f"  ({TRACEBACK_ENV}=1 shows the traceback)"
+    assert err[-2].startswith("b2h-robot hw: give --protocol") and err[-1] == hint and err.count(hint) == 1, err
+    docs = (Path(__file__).resolve().parents[1] / "docs" / "architecture.md").read_text()
+    assert f"`{hint}`" in docs and f"with `{TRACEBACK_ENV}=1` in the environment" in docs  # as printed, explained
+
+
 def test_clip_values_must_be_numbers_that_stay_finite_in_float32(tmp_path, capsys):
     from b2h_robot.formats.clip import ClipFormatError, load_clip
 
