@@ -327,3 +327,18 @@ def test_convert_cli_writes_the_dataset_as_clips_by_part_and_speaker(tmp_path, c
     rec = json.loads((tmp_path / "clips" / "split.json").read_text())["datasets"][0]
     assert rec["skipped"][0]["file"] == str(motion / "3_solomon_0_2_2.npz")
     assert f"skipped {motion / '3_solomon_0_2_2.npz'}" in capsys.readouterr().err
+
+
+def test_eval_reads_a_dataset_root_given_twice_once(tmp_path, capsys):
+    """eval's dataset roots do not read through collect_clips: a root given twice is dropped before the split, with
+    the same note, and the report is the one of the root given once."""
+    root = tmp_path / "beat_english_v2.0.0"
+    trees.write_beat2(root)
+    args = ["eval", "--json", "--lookahead", "off", "--data", str(root)]
+    assert main(args) == 0
+    once = json.loads(capsys.readouterr().out)
+    assert main([*args, str(root)]) == 0
+    cap = capsys.readouterr()
+    assert f"note: --data names the same data more than once; read once, dropped: {root} (given twice)" in cap.err
+    twice = json.loads(cap.out)
+    assert twice["clips"] == once["clips"] and len(once["clips"]) == 3
