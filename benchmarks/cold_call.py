@@ -4,14 +4,15 @@ The streaming node runs one network window every 33-37 ms and sleeps between the
 times the same calls back to back (warm) and after an idle gap (``time.sleep``) or a busy gap (a Python
 spin loop that touches almost no memory), each the median thread CPU time of one call:
 
-- the node's network call (each model's streaming window, its last ``L + 2`` output frames);
+- the node's network call (each model's streaming window, its last ``L + 2`` output frames), for each batch of
+  ``--batches`` windows in one call (the node's speculative windows are a batch of 2);
 - a one-node onnxruntime graph (``Relu`` on 192 x 32 floats): the fixed cost of ``InferenceSession.run``;
 - a numpy add of 6 144 floats: a single small numpy call;
 - six quaternions to axis-angle with numpy and in Python floats (the node's per-datagram arm conversion);
 - a window's arms from quaternions to matrices through axis-angle, and by quaternion products (its input);
 - a numpy sum over 4 MB of float32: reading as much memory as the default network's weights.
 
-    python benchmarks/cold_call.py [--gap-ms 37] [--calls 60] [--models default,small]
+    python benchmarks/cold_call.py [--gap-ms 37] [--calls 60] [--models default,small] [--batches 1,2,3,4]
 
 If the cold figures are several times the warm ones for the trivial calls too, the gap is the machine's
 (caches, TLB and branch state lost while the core idles or is lent to another guest), not the node's own
@@ -62,9 +63,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--calls", type=int, default=60, help="calls per cold measurement (default 60)")
     p.add_argument("--models", default="default,small", help="comma list of models (names or paths)")
     p.add_argument("--lookahead", type=int, default=4)
+    p.add_argument("--batches", default="1", help="comma list of windows per network call (default 1; the node: 2)")
     a = p.parse_args(argv)
     if a.gap_ms <= 0 or a.calls < 1:
         p.error("--gap-ms must be > 0 and --calls >= 1")
+    try:
+        batches = [int(v) for v in a.batches.split(",")]
+    except ValueError:
+        batches = [0]
+    if min(batches) < 1:
+        p.error(f"--batches must be a comma list of integers >= 1, got {a.batches!r}")
     from b2h_robot.model import HandGenerator
 
     gap = a.gap_ms / 1e3
@@ -72,11 +80,12 @@ def main(argv: list[str] | None = None) -> int:
     for name in a.models.split(","):
         g = HandGenerator(name)
         g = g.with_window(g.stream_window_frames)
-        x = g.network_input(np.zeros((g.window_frames, 6, 3)) + 0.1)[None]
+        x1 = g.network_input(np.zeros((g.window_frames, 6, 3)) + 0.1)[None]
         n = a.lookahead + 2
-        calls[f"network call, {name} ({g.window_frames} frames, last {n})"] = (
-            lambda g=g, x=x, n=n: g.predict_6d(x, last_frames=n)
-        )
+        for nb in batches:
+            x = np.repeat(x1, nb, axis=0)
+            label = f"network call, {name} ({g.window_frames} frames, last {n})" + (f", {nb} windows" if nb > 1 else "")
+            calls[label] = lambda g=g, x=x, n=n: g.predict_6d(x, last_frames=n)
     sess = _trivial_session()
     xr = np.ones((1, 192, 32), np.float32)
     calls["onnxruntime run of one Relu node"] = lambda: sess.run(None, {"x": xr})
