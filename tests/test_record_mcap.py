@@ -118,6 +118,19 @@ def test_replay_reads_the_recording_back(tmp_path, gesture_clip):
     assert d.max() < 1e-4
 
 
+def test_convert_names_the_recording_skeleton_and_refuses_an_output_that_is_not_a_clip(tmp_path, gesture_clip, capsys):
+    mcap, _ = _record(tmp_path, gesture_clip)
+    capsys.readouterr()
+    assert main(["convert", str(mcap), "--out", str(tmp_path / "take")]) == 0
+    out = capsys.readouterr().out
+    assert "take.npz" in out and "from skeleton canonical (the /tf frame tree of b2h-robot's recorder)" in out
+    for wrong in ("take.bvh", "take.mcap"):  # was written as take.bvh.npz without a word
+        assert main(["convert", str(mcap), "--out", str(tmp_path / wrong)]) == 2
+        err = capsys.readouterr().err
+        assert f"--out {tmp_path / wrong}: convert writes canonical clips (.npz), not {Path(wrong).suffix} files" in err
+        assert not list(tmp_path.glob(f"{wrong}*"))
+
+
 def test_uri_and_errors(tmp_path):
     s = make_sink(f"record:{tmp_path / 'x.mcap'}?hands=leap_left")
     assert isinstance(s, McapRecordSink) and s.hand == "leap_left"

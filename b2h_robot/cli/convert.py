@@ -13,7 +13,8 @@ Read each input with the reader its extension and contents call for, re-express 
 the canonical SMPL-X T-pose skeleton (BVH: through forward kinematics, with a joint map detected
 from the joint names: zeggs, genea, smplx) and write a clip .npz.
 
-OUT is a file when there is one input, otherwise a folder (inputs keep their stem: a.bvh -> OUT/a.npz).
+OUT is a clip file when there is one input (a .npz path; .npz is added to a name without a suffix, and
+another suffix is refused), otherwise a folder (inputs keep their stem: a.bvh -> OUT/a.npz).
 Folders given as inputs are searched for .bvh / .npz files (a Body2Hands folder holding
 full_bodies2.npy is read as one clip). Every bad file is reported with the reason (file and line or
 key) and the others are still converted; the exit status is 1 if any failed. A truncated or damaged
@@ -106,6 +107,10 @@ def run(args: argparse.Namespace) -> int:
         return 2
     out = Path(args.out)
     single = len(files) == 1 and not (out.is_dir() or str(args.out).endswith(("/", "\\")))
+    if single and out.suffix and out.suffix.lower() != ".npz":
+        print(f"b2h-robot convert: --out {out}: convert writes canonical clips (.npz), not {out.suffix} files; "
+              f"give a path ending in .npz (or a folder, ending in /)", file=sys.stderr)  # fmt: skip
+        return 2
     if not single:
         if (out.exists() and not out.is_dir()) or (not out.exists() and out.suffix.lower() == ".npz"):
             print(f"b2h-robot convert: --out {out}: {len(files)} inputs need an output folder, not a file",
@@ -140,7 +145,7 @@ def run(args: argparse.Namespace) -> int:
             if not args.quiet and len(files) < 2:
                 hands = "with hands" if clip.hands is not None else "no hands"
                 print(f"{f} -> {dest} ({clip.n_frames} frames, {clip.fps:g} fps, {hands}, "
-                      f"skeleton {clip.meta.get('original_skeleton', '?')})")
+                      f"from skeleton {clip.meta.get('original_skeleton', 'not recorded in the file')})")
         except ClipFormatError as e:
             failures.append((f, str(e)))
         except OSError as e:

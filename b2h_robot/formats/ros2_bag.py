@@ -371,7 +371,8 @@ def _motion_clip(path: Path, messages: Any, fps: float | None, found: dict[str, 
         fps = 1.0 / float(np.median(dt)) if len(dt) and np.median(dt) > 0 else 30.0
         fps = check_fps(fps, str(path), f"the frame rate of the {TOPIC_TF} stamps (no {METADATA_NAME!r} metadata)")
     extra: dict[str, np.ndarray] = {"t_s": t}
-    meta: dict[str, Any] = {"source": f"{path.name} (MCAP recording)", "units": {"t_s": "s", "robot_*": "rad"}}
+    meta: dict[str, Any] = {"source": f"{path.name} (MCAP recording)", "units": {"t_s": "s", "robot_*": "rad"},
+                            "original_skeleton": f"canonical (the {TOPIC_TF} frame tree of b2h-robot's recorder)"}
     if cut is not None:
         meta["truncated"] = (f"the file ends in a damaged record after {len(t_ns)} poses ({float(t[-1]):.2f} s; "
                              f"{cut}); read up to it")
