@@ -6,7 +6,11 @@
 * ``record:PATH.mcap`` and ``record:PATH.npz``: :meth:`Sink.write` of each frame (``/tf``, one robot hand's
   ``JointState``, the status ``DiagnosticArray``; the clip recorder's arrays), the files in a temporary folder.
 
-Prints the median thread CPU per call (ms) of each and the ratio of the two encoders.
+* ``read``: the MCAP recording written back as a clip (:func:`~b2h_robot.formats.ros2_bag.read_mcap_motion`, what
+  ``replay:`` and ``convert`` do), against decoding its messages field by field with ``mcap-ros2-support``
+  (what the reader did before, without its per-joint conversions): seconds for the whole file.
+
+Prints the median thread CPU per call (ms) of each, the ratio of the two encoders and the read times.
 
     python benchmarks/record_cpu.py [--frames 3000] [--json]
 """
@@ -71,6 +75,7 @@ def main(argv: list[str] | None = None) -> int:
         if out[0] != out[1]:
             raise SystemExit(f"frame {i}: the two encoders gave different bytes")
     rows = {"encode /tf, ros2_cdr.TfEncoder": _median_ms(ours), "encode /tf, mcap-ros2-support": _median_ms(theirs)}
+    reads = {}
     with tempfile.TemporaryDirectory() as tmp:
         for sink in (McapRecordSink(Path(tmp) / "r.mcap"), RecordSink(Path(tmp) / "r.npz")):
             sink.open()
@@ -81,9 +86,22 @@ def main(argv: list[str] | None = None) -> int:
                 ts.append(time.thread_time() - c)
             sink.close()
             rows[f"{sink.name.split(':')[0]}:{Path(sink.name.split(':', 1)[1]).suffix} write"] = _median_ms(ts)
+        from mcap.reader import make_reader
+        from mcap_ros2.decoder import DecoderFactory
+
+        c = time.thread_time()
+        clip = bag.read_mcap_motion(Path(tmp) / "r.mcap")
+        reads["read_mcap_motion"] = round(time.thread_time() - c, 3)
+        if clip.n_frames != a.frames:
+            raise SystemExit(f"read {clip.n_frames} of {a.frames} frames")
+        c = time.thread_time()
+        with (Path(tmp) / "r.mcap").open("rb") as fh:
+            for _ in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+                pass
+        reads["mcap-ros2-support decoding of every message"] = round(time.thread_time() - c, 3)
     ratio = round(rows["encode /tf, ros2_cdr.TfEncoder"] / rows["encode /tf, mcap-ros2-support"], 3)
     out = {"frames": a.frames, "load_avg_1min": round(os.getloadavg()[0], 2), "median_ms": rows,
-           "encode_ratio_ours_over_reference": ratio}  # fmt: skip
+           "encode_ratio_ours_over_reference": ratio, "read_s": reads}  # fmt: skip
     if a.json:
         print(json.dumps(out))
         return 0
@@ -91,6 +109,9 @@ def main(argv: list[str] | None = None) -> int:
     for k, v in rows.items():
         print(f"  {k:<36} {v:.4f} ms")
     print(f"  encoders, ours / reference: {ratio} (the same bytes on every frame)")
+    print(f"reading the {a.frames}-frame recording back, thread CPU:")
+    for k, v in reads.items():
+        print(f"  {k:<46} {v:.3f} s")
     return 0
 
 

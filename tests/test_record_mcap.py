@@ -215,6 +215,38 @@ def _tf_mcap(path: Path, meta_fps: str | None, dt_s: float, n: int = 5) -> Path:
     return path
 
 
+def test_a_tf_tree_written_another_way_is_read_field_by_field_to_the_same_poses(tmp_path):
+    """The reader takes the quaternions straight out of /tf messages laid out as the recorder writes them; a message
+    of another writer (the transforms in another order, an extra frame) is decoded field by field, to the same
+    poses."""
+    from mcap_ros2.writer import Writer
+
+    from b2h_robot.formats import ros2_bag as bag
+
+    rng = np.random.default_rng(4)
+    poses = [(rng.normal(0, 0.4, (6, 3)), rng.normal(0, 0.4, (2, 16, 3))) for _ in range(6)]
+    paths = {}
+    for kind in ("recorder", "other"):
+        paths[kind] = tmp_path / f"{kind}.mcap"
+        with paths[kind].open("wb") as f:
+            w = Writer(f)
+            schema = w.register_msgdef(bag.TF_MESSAGE, bag.msgdef(bag.TF_MESSAGE))
+            w.add_metadata(bag.METADATA_NAME, {"fps": "30"})
+            for i, (arms, hands) in enumerate(poses):
+                t_ns = 1_000_000_000 + i * 33_333_333
+                msg = bag.tf_message(arms, hands, t_ns)
+                if kind == "other":
+                    extra = {**msg["transforms"][0], "child_frame_id": "camera"}
+                    msg = {"transforms": [extra, *msg["transforms"][::-1]]}
+                w.write_message(bag.TOPIC_TF, schema, msg, log_time=t_ns, publish_time=t_ns, sequence=i)
+            w.finish()
+    fast, slow = read_motion(paths["recorder"]), read_motion(paths["other"])
+    np.testing.assert_array_equal(fast.arms, slow.arms)
+    np.testing.assert_array_equal(fast.hands, slow.hands)
+    want = np.stack([a for a, _ in poses])
+    np.testing.assert_allclose(fast.arms, want, atol=1e-5)
+
+
 def test_a_recording_rate_that_is_not_a_plausible_number_names_file_and_field(tmp_path, capsys):
     assert read_motion(_tf_mcap(tmp_path / "ok.mcap", "60", 1 / 60)).fps == 60
     assert read_motion(_tf_mcap(tmp_path / "stamps.mcap", None, 1 / 25)).fps == pytest.approx(25)

@@ -79,3 +79,16 @@ def test_diagnostic_array_is_the_reference_bytes():
     for n in range(len(statuses) + 1):
         for t_ns in STAMPS_NS:
             assert cdr.diagnostic_array(t_ns, statuses[:n]) == ref({"header": _header(t_ns), "status": statuses[:n]})
+
+
+def test_rotations_of_reads_back_what_encode_wrote_and_nothing_else():
+    enc = cdr.TfEncoder(bag.FRAME_TREE.parents, bag.FRAME_TREE.children, bag.FRAME_TREE.translations_m)
+    q = np.random.default_rng(2).normal(size=(enc.n, 4))
+    data = enc.encode(q, 123_456_789_012)
+    np.testing.assert_array_equal(enc.rotations_of(data), q)
+    assert enc.rotations_of(data[:-8]) is None  # another length
+    other = bytearray(data)
+    other[40] ^= 0xFF  # a byte of a name, a count or a translation: another tree
+    assert enc.rotations_of(bytes(other)) is None
+    moved = cdr.TfEncoder(bag.FRAME_TREE.parents, bag.FRAME_TREE.children, bag.FRAME_TREE.translations_m + 0.01)
+    assert moved.rotations_of(data) is None  # the same names with other rest offsets

@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from b2h_robot.formats.clip import Clip, ClipFormatError, check_fps
+from b2h_robot.formats.ros2_cdr import TfEncoder
 from b2h_robot.skeleton.body import BODY_POINTS, arm_fk
 from b2h_robot.skeleton.hand import HAND_PARENTS, hand_fk, rest_joint_positions
 from b2h_robot.skeleton.joints import ARM_JOINTS, FINGERS, FINGERTIP_KEYPOINTS, HAND_JOINTS, HANDS
@@ -180,6 +181,13 @@ def frame_quaternions(arms_aa: np.ndarray, hands_aa: np.ndarray) -> np.ndarray:
     return stack[_ROTATION_INDEX]
 
 
+#: the ``/tf`` message of :data:`FRAME_TREE` from a template (the recorder writes it; the reader takes the
+#: quaternions back out of messages with exactly that layout)
+TF_ENCODER = TfEncoder(FRAME_TREE.parents, FRAME_TREE.children, FRAME_TREE.translations_m)
+#: rows of :data:`FRAME_TREE` whose rotation is a pose joint, and what each is: arm ``i`` / hand ``side, j``
+_POSE_ROWS = np.array([k for k, src in enumerate(FRAME_TREE.sources) if src[0] in ("arm", "hand")])
+
+
 def tf_message(arms_aa: np.ndarray, hands_aa: np.ndarray, t_ns: int) -> dict[str, Any]:
     """A ``tf2_msgs/TFMessage`` (as a dict for the CDR encoder) of the whole tree for one pose."""
     q = frame_quaternions(arms_aa, hands_aa)
@@ -200,24 +208,36 @@ def tf_message(arms_aa: np.ndarray, hands_aa: np.ndarray, t_ns: int) -> dict[str
     }
 
 
-def pose_from_transforms(transforms: list[tuple[str, np.ndarray]]) -> tuple[np.ndarray, np.ndarray, int]:
-    """(child frame, quaternion (x, y, z, w)) pairs -> (arms_aa (6, 3), hands_aa (2, 16, 3), frames found)."""
-    index = {c: k for k, c in enumerate(FRAME_TREE.children)}
-    arms = np.zeros((len(ARM_JOINTS), 3))
-    hands = np.zeros((2, len(HAND_JOINTS), 3))
-    found = 0
+def pose_rotations(transforms: list[tuple[str, np.ndarray]]) -> tuple[np.ndarray, int]:
+    """(child frame, quaternion (x, y, z, w)) pairs -> the quaternions of :data:`FRAME_TREE`'s pose frames
+    (``(N_POSE_FRAMES, 4)``, in the tree's order; identity where missing) and how many of them were found."""
+    q = np.zeros((len(FRAME_TREE.children), 4))
+    q[:, 3] = 1.0
+    seen = np.zeros(len(FRAME_TREE.children), dtype=bool)
     for child, quat in transforms:
-        k = index.get(child)
-        if k is None:
-            continue
-        s = FRAME_TREE.sources[k]
-        if s[0] == "arm":
-            arms[s[1]] = quat_to_aa(quat)
-            found += 1
-        elif s[0] == "hand":
-            hands[s[1], s[2]] = quat_to_aa(quat)
-            found += 1
-    return arms, hands, found
+        k = _CHILD_INDEX.get(child)
+        if k is not None:
+            q[k] = quat
+            seen[k] = True
+    return q[_POSE_ROWS], int(seen[_POSE_ROWS].sum())
+
+
+def poses_from_rotations(rotations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pose-frame quaternions ``(T, N_POSE_FRAMES, 4)`` (:func:`pose_rotations`' order) -> (arms_aa (T, 6, 3),
+    hands_aa (T, 2, 16, 3)), in one conversion."""
+    aa = quat_to_aa(np.asarray(rotations, dtype=np.float64))
+    arms = np.zeros((len(aa), len(ARM_JOINTS), 3))
+    hands = np.zeros((len(aa), 2, len(HAND_JOINTS), 3))
+    for col, k in enumerate(_POSE_ROWS):
+        src = FRAME_TREE.sources[k]
+        if src[0] == "arm":
+            arms[:, src[1]] = aa[:, col]
+        else:
+            hands[:, src[1], src[2]] = aa[:, col]
+    return arms, hands
+
+
+_CHILD_INDEX = {c: k for k, c in enumerate(FRAME_TREE.children)}
 
 
 # ------------------------------------------------------------------------------------------ reading
@@ -247,12 +267,12 @@ def read_mcap_motion(path: str | Path, *, partial: bool = False) -> Clip:
     make_reader, DecoderFactory = _mcap_reader()
     try:
         with path.open("rb") as f:
-            reader = make_reader(f, decoder_factories=[DecoderFactory()])
+            reader = make_reader(f)
             fps = None
             for rec in reader.iter_metadata():
                 if rec.name == METADATA_NAME and "fps" in rec.metadata:
                     fps = _metadata_fps(path, rec.metadata["fps"])
-            return _motion_clip(path, reader.iter_decoded_messages(), fps)
+            return _motion_clip(path, reader.iter_messages(), fps, DecoderFactory())
     except ClipFormatError:
         raise
     except OSError as e:
@@ -264,7 +284,7 @@ def read_mcap_motion(path: str | Path, *, partial: bool = False) -> Clip:
     found: dict[str, Any] = {}
     try:
         with path.open("rb") as f:
-            clip = _motion_clip(path, _records_up_to_a_cut(f, DecoderFactory(), found, path), None, found)
+            clip = _motion_clip(path, _records_up_to_a_cut(f, found, path), None, DecoderFactory(), found)
     except Exception:  # noqa: BLE001 - not even its start is a b2h-robot recording: the first reader's words
         clip = None
     if clip is None and found.get("cut") and found.get("fps") is not None:  # our recording, damaged before a pose
@@ -300,16 +320,15 @@ def _metadata_fps(path: Path, value: Any) -> float:
     return check_fps(fps, str(path), f"metadata record {METADATA_NAME!r} key 'fps'")
 
 
-def _records_up_to_a_cut(f: Any, factory: Any, found: dict[str, Any], path: Path) -> Any:
-    """Decoded messages ``(schema, channel, message, msg)`` of an MCAP stream read record by record from its start,
-    until its end or the first damaged record (``found["cut"]`` then says what stopped it); ``found["fps"]``: the
-    recorded rate from its metadata record."""
+def _records_up_to_a_cut(f: Any, found: dict[str, Any], path: Path) -> Any:
+    """Messages ``(schema, channel, message)`` of an MCAP stream read record by record from its start, until its
+    end or the first damaged record (``found["cut"]`` then says what stopped it); ``found["fps"]``: the recorded
+    rate from its metadata record."""
     from mcap.records import Channel, Message, Metadata, Schema
     from mcap.stream_reader import StreamReader
 
     schemas: dict[int, Any] = {}
     channels: dict[int, Any] = {}
-    decoders: dict[int, Any] = {}
     records = iter(StreamReader(f).records)
     while True:
         try:
@@ -327,34 +346,48 @@ def _records_up_to_a_cut(f: Any, factory: Any, found: dict[str, Any], path: Path
             found["fps"] = _metadata_fps(path, rec.metadata["fps"])
         elif isinstance(rec, Message) and rec.channel_id in channels:
             ch = channels[rec.channel_id]
-            schema = schemas.get(ch.schema_id)
-            if ch.id not in decoders:
-                decoders[ch.id] = factory.decoder_for(ch.message_encoding, schema)
-            yield schema, ch, rec, decoders[ch.id](rec.data)
+            yield schemas.get(ch.schema_id), ch, rec
 
 
-def _motion_clip(path: Path, messages: Any, fps: float | None, found: dict[str, Any] | None = None) -> Clip:
-    """The clip of decoded MCAP ``messages``; ``found``: what :func:`_records_up_to_a_cut` learnt (rate, cut)."""
-    t_ns, arms, hands = [], [], []
+def _motion_clip(path: Path, messages: Any, fps: float | None, factory: Any, found: dict[str, Any] | None = None
+                 ) -> Clip:  # fmt: skip
+    """The clip of MCAP ``messages`` ``(schema, channel, message)``, decoded with ``factory``'s decoders where
+    needed: a ``/tf`` message laid out as the recorder writes it gives its quaternions directly
+    (:meth:`~b2h_robot.formats.ros2_cdr.TfEncoder.rotations_of`), any other is decoded field by field; topics the
+    clip does not hold are not decoded.  ``found``: what :func:`_records_up_to_a_cut` learnt (rate, cut)."""
+    t_ns, rotations = [], []
     robot: dict[str, list[tuple[int, np.ndarray]]] = {}
     names: dict[str, list[str]] = {}
-    for _schema, channel, message, msg in messages:
+    decoders: dict[int, Any] = {}
+
+    def decoded(schema: Any, channel: Any, message: Any) -> Any:
+        dec = decoders.get(channel.id)
+        if dec is None:
+            dec = decoders[channel.id] = factory.decoder_for(channel.message_encoding, schema)
+        return dec(message.data)
+
+    for schema, channel, message in messages:
         if channel.topic == TOPIC_TF:
-            pairs = [
-                (tr.child_frame_id, np.array([tr.transform.rotation.x, tr.transform.rotation.y,
-                                              tr.transform.rotation.z, tr.transform.rotation.w]))
-                for tr in msg.transforms
-            ]  # fmt: skip
-            a, h, n_found = pose_from_transforms(pairs)
+            q = TF_ENCODER.rotations_of(message.data) if channel.message_encoding == "cdr" else None
+            if q is not None:
+                q, n_found = q[_POSE_ROWS], N_POSE_FRAMES
+            else:
+                msg = decoded(schema, channel, message)
+                pairs = [
+                    (tr.child_frame_id, np.array([tr.transform.rotation.x, tr.transform.rotation.y,
+                                                  tr.transform.rotation.z, tr.transform.rotation.w]))
+                    for tr in msg.transforms
+                ]  # fmt: skip
+                q, n_found = pose_rotations(pairs)
             if n_found != N_POSE_FRAMES:
                 raise ClipFormatError(
                     f"{path}: a /tf message at log time {message.log_time} ns holds {n_found} of the "
                     f"{N_POSE_FRAMES} arm and hand frames; not a b2h-robot recording"
                 )
             t_ns.append(message.log_time)
-            arms.append(a)
-            hands.append(h)
+            rotations.append(q)
         elif channel.topic.startswith("/b2h/") and channel.topic.endswith("/joint_states"):
+            msg = decoded(schema, channel, message)
             hand = channel.topic[len("/b2h/") : -len("/joint_states")]
             names.setdefault(hand, list(msg.name))
             robot.setdefault(hand, []).append((message.log_time, np.array(msg.position, dtype=np.float64)))
@@ -385,10 +418,11 @@ def _motion_clip(path: Path, messages: Any, fps: float | None, found: dict[str, 
                 q[i] = pos
         extra[f"robot_{hand}"] = q
         meta[f"robot_{hand}"] = names[hand]
+    arms, hands = poses_from_rotations(np.stack(rotations)[order])
     return Clip(
         fps=fps,
-        arms=np.stack(arms)[order].astype(np.float32),
-        hands=np.stack(hands)[order].astype(np.float32),
+        arms=arms.astype(np.float32),
+        hands=hands.astype(np.float32),
         meta=meta,
         extra=extra,
     )

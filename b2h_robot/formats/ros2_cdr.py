@@ -8,7 +8,9 @@ the bytes and the NUL; a sequence is a uint32 count then its elements; a struct 
 (the whole frame tree, 51 transforms, every tick) from a template: the frame names never change, so every number
 sits at the same byte offset in every message, and a tick fills the stamps and the quaternions in with two numpy
 assignments instead of some 750 field writes (``b2h-robot run --profile``'s ``sink record:...mcap`` row).  The
-bytes are those of ``mcap-ros2-support``'s encoder for the same message, tested byte for byte.
+bytes are those of ``mcap-ros2-support``'s encoder for the same message, tested byte for byte.  Reading back,
+:meth:`TfEncoder.rotations_of` takes the quaternions out of such a message the same way (any other message is
+decoded field by field by the reader).
 """
 
 from __future__ import annotations
@@ -142,6 +144,11 @@ class TfEncoder:
         # byte positions of every stamp (8 bytes: sec, nanosec) and every quaternion (32 bytes: x, y, z, w)
         self._stamp_bytes = (np.asarray(stamp_at)[:, None] + head + np.arange(8)).ravel()
         self._quat_bytes = (np.asarray(quat_at)[:, None] + head + np.arange(32)).ravel()
+        # every other byte (counts, names, translations, padding) is the same in every message of this tree
+        fixed = np.ones(len(self._template), dtype=bool)
+        fixed[self._stamp_bytes] = False
+        fixed[self._quat_bytes] = False
+        self._fixed_bytes = np.flatnonzero(fixed)
 
     def encode(self, quats_xyzw: np.ndarray, t_ns: int) -> bytes:
         """The message for rotations ``(n, 4)`` (x, y, z, w) at ``t_ns`` (nanoseconds since the epoch)."""
@@ -153,3 +160,14 @@ class TfEncoder:
         buf[self._stamp_bytes] = np.frombuffer((_I32.pack(sec) + _U32.pack(nanosec)) * self.n, dtype=np.uint8)
         buf[self._quat_bytes] = q.view(np.uint8).ravel()
         return buf.tobytes()
+
+    def rotations_of(self, data: bytes) -> np.ndarray | None:
+        """The rotations ``(n, 4)`` (x, y, z, w) of a message of this tree (what :meth:`encode` wrote, any stamp);
+        None for any other message (other frames, names, translations or padding): decode that one field by
+        field."""
+        if len(data) != len(self._template):
+            return None
+        buf = np.frombuffer(data, dtype=np.uint8)
+        if not np.array_equal(buf[self._fixed_bytes], self._template[self._fixed_bytes]):
+            return None
+        return buf[self._quat_bytes].view("<f8").reshape(self.n, 4).astype(np.float64)

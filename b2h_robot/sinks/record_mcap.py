@@ -23,7 +23,6 @@ from b2h_robot.formats import ros2_cdr as cdr
 from b2h_robot.sinks.base import NodeFrame, Sink
 
 METRICS_EVERY_S = 1.0
-_TF = cdr.TfEncoder(bag.FRAME_TREE.parents, bag.FRAME_TREE.children, bag.FRAME_TREE.translations_m)
 _LEVEL = {"ok": 0, "warmup": 1, "resuming": 1, "stalled": 2}  # DiagnosticStatus OK / WARN / ERROR
 
 
@@ -120,7 +119,7 @@ class McapRecordSink(Sink):
         self._last_t_ns = t_ns
         seq = int(frame.seq)
         q = bag.frame_quaternions(frame.arms_aa, frame.hands_aa)
-        self._put(bag.TOPIC_TF, bag.TF_MESSAGE, _TF.encode(q, t_ns), t_ns, seq)
+        self._put(bag.TOPIC_TF, bag.TF_MESSAGE, bag.TF_ENCODER.encode(q, t_ns), t_ns, seq)
         for hand, cmd in frame.robot.items():
             self._hands_seen.add(hand)
             js = cdr.joint_state(t_ns, cmd.joint_names, cmd.q_rad)
