@@ -50,6 +50,7 @@ WORLD_FRAME = "world"
 ROOT_FRAME = "spine3"
 ROOT_HEIGHT_M = 1.25
 METADATA_NAME = "b2h"
+MESSAGE_ENCODING = "cdr"  # MCAP's well-known name for ROS 2 messages in CDR
 
 
 def joint_state_topic(hand: str) -> str:
@@ -368,7 +369,7 @@ def _motion_clip(path: Path, messages: Any, fps: float | None, factory: Any, fou
 
     for schema, channel, message in messages:
         if channel.topic == TOPIC_TF:
-            q = TF_ENCODER.rotations_of(message.data) if channel.message_encoding == "cdr" else None
+            q = TF_ENCODER.rotations_of(message.data) if channel.message_encoding == MESSAGE_ENCODING else None
             if q is not None:
                 q, n_found = q[_POSE_ROWS], N_POSE_FRAMES
             else:

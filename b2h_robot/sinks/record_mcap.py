@@ -67,7 +67,6 @@ class McapRecordSink(Sink):
         self._file = None
         self._schemas: dict[str, int] = {}  # datatype -> schema id
         self._channels: dict[str, int] = {}  # topic -> channel id
-        self._cdr_encoding = "cdr"
         self._t0_ns = 0
         self._node_metrics: Callable[[], dict[str, Any]] | None = None
         self._next_metrics_t_s = 0.0
@@ -87,7 +86,7 @@ class McapRecordSink(Sink):
         if self._writer is not None:
             return
         try:
-            from mcap.well_known import MessageEncoding, SchemaEncoding
+            from mcap.well_known import SchemaEncoding
             from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
         except ImportError as e:
             raise ImportError(f"record:{self.path}: MCAP recordings need the mcap libraries: {bag.EXTRA_HINT}") from e
@@ -97,14 +96,13 @@ class McapRecordSink(Sink):
         self._writer.start(profile="ros2", library=f"{LIBRARY_IDENTIFIER}; b2h-robot record sink")
         for dt in (bag.TF_MESSAGE, bag.JOINT_STATE, bag.DIAGNOSTIC_ARRAY):
             self._schemas[dt] = self._writer.register_schema(dt, SchemaEncoding.ROS2, bag.msgdef(dt).encode())
-        self._cdr_encoding = MessageEncoding.CDR
         self._writer.add_metadata(bag.METADATA_NAME, {"fps": f"{self.fps:g}", "writer": "b2h-robot record sink"})
         self._t0_ns = time.time_ns()
 
     def _put(self, topic: str, datatype: str, data: bytes, t_ns: int, seq: int) -> None:
         channel = self._channels.get(topic)
         if channel is None:
-            channel = self._channels[topic] = self._writer.register_channel(topic, self._cdr_encoding,
+            channel = self._channels[topic] = self._writer.register_channel(topic, bag.MESSAGE_ENCODING,
                                                                             self._schemas[datatype])  # fmt: skip
         self._writer.add_message(channel, log_time=t_ns, data=data, publish_time=t_ns, sequence=seq)
         self._n["messages"] += 1
