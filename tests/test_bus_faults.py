@@ -97,3 +97,30 @@ def test_faults_reach_the_log(caplog):
         assert m["ticks"] == 10 and m["goals_sent"] + m["ticks_dropped"]["disconnected"] == 10
         assert np.isclose(m["motors"][0]["voltage_v"], 5.0)
         bus.close()
+
+
+@pytest.mark.parametrize("hand", ["amazinghand_right", "leap_right"])
+def test_waiting_for_a_reply_sleeps_instead_of_polling_the_port(hand):
+    """The SDKs poll a port opened with timeout=0 until a reply is complete: thousands of reads (a core's worth of
+    CPU) for a servo that answers 20 ms late.  Each read now first sleeps until a byte arrives (select), so a
+    transaction takes a few reads however long the reply takes."""
+    profile = load_hand_profile(hand)
+    with virtual_bus_for_profile(profile) as vb:
+        bus = HandBus(profile, vb.path, options=BusOptions(read_every=1, latency_ms=16.0))
+        bus.open()
+        ser = bus.port._port.ser
+        calls = {"n": 0}
+        read = ser.read
+
+        def counted(n=1):
+            calls["n"] += 1
+            return read(n)
+
+        ser.read = counted
+        vb.emulator.faults.latency_s = 0.02  # inside the 34 ms reply time-out
+        packets = bus.port.counters.tx_packets
+        bus.command(profile.rest_rad)
+        assert bus.counters.reads_incomplete == 0
+        sent = bus.port.counters.tx_packets - packets  # the goals' Sync Write, then the status reads
+        assert sent >= 2 and calls["n"] < 10 * (sent + len(profile.actuators)), (calls["n"], sent)
+        bus.close()

@@ -22,11 +22,15 @@ What this layer adds to the SDKs:
 * **Counters**: packets and bytes each way, timeouts, corrupt replies, retries.
 * **Timeout** of ``2 * latency_ms + 2 ms`` plus wire time, as the SDKs compute it, with the USB
   adapter's latency configurable (the SDKs hard-code 16 ms; an FTDI adapter set to 1 ms is faster).
+* **No spinning while a reply is on its way.**  The SDKs open the port with ``timeout=0`` and poll it in a loop
+  until the reply is complete or the packet times out; here each read first sleeps in ``select()`` until a byte
+  arrives or the time-out ends (POSIX), so waiting for a servo costs no CPU.
 """
 
 from __future__ import annotations
 
 import os
+import select
 import termios
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
@@ -103,9 +107,30 @@ def _counting_port_class(base: type, latency_ms: float, counters: PortCounters) 
             return n
 
         def readPort(self, length):  # noqa: N802 - SDK name
+            if length > 0:
+                self._wait_for_input()
             data = super().readPort(length)
             counters.rx_bytes += len(data)
             return data
+
+        def _wait_for_input(self) -> None:
+            """Sleep until a byte arrives or the packet's time-out ends, instead of the SDK's spin: its reply loops
+            call readPort on a port opened with ``timeout=0`` until the reply is complete, at 100 % of a core for
+            the whole round trip (the adapter's latency, the servo's return delay, the wire time)."""
+            ser = self.ser
+            if self._fd is None or ser.in_waiting:
+                return
+            remaining_s = (self.packet_timeout - (self.getCurrentTime() - self.packet_start_time)) / 1e3
+            if remaining_s > 0:
+                select.select([self._fd], [], [], remaining_s)
+
+        @property
+        def _fd(self) -> int | None:
+            """The port's file descriptor where select() can wait on it (POSIX), else None (spin as the SDK does)."""
+            try:
+                return self.ser.fileno() if os.name == "posix" else None
+            except (AttributeError, OSError, ValueError):
+                return None
 
         def setPacketTimeout(self, packet_length):  # noqa: N802 - SDK name
             self.packet_start_time = self.getCurrentTime()
