@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -98,6 +99,9 @@ def test_bad_files_and_values_are_one_line_and_exit_2(tmp_path, capsys, monkeypa
          "does not match"),
         (["hw", "emulate", "--protocol", "dynamixel", "--seconds", "0"], "--seconds must be > 0"),
         (["demo", "--no-sim", "--out", str(tmp_path / "d"), "--rate", "0"], "--rate must be a number of Hz"),
+        (["run", "--source", "replay:nope_plan.npz", "--duration", "1"],
+         f"replay:nope_plan.npz: no such file nope_plan.npz (a relative path is read from the folder the node runs "
+         f"in, {Path.cwd()})"),
     ]
     for argv, words in calls:
         assert main(argv) == 2, argv

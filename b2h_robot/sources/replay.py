@@ -108,5 +108,10 @@ def from_uri(uri: str) -> ReplaySource:
         raise UriError(f"{uri}: replay needs a file path, e.g. replay:clip.npz")
     if p.params["speed"] < 0:
         raise UriError(f"{uri}: parameter 'speed' must be >= 0 (0 = unpaced), got {p.params['speed']}")
-    clip = read_arm_motion(p.rest)
+    path = Path(p.rest).expanduser()
+    if not path.exists():
+        cwd = Path.cwd()
+        where = "" if path.is_absolute() else f" (a relative path is read from the folder the node runs in, {cwd})"
+        raise UriError(f"{uri}: no such file {p.rest}{where}")
+    clip = read_arm_motion(path)
     return ReplaySource(clip, speed=p.params["speed"], loop=p.params["loop"], name=f"replay:{p.rest}")
