@@ -325,3 +325,18 @@ def test_every_shipped_hardware_profile_runs_on_its_virtual_bus(name):
         sink.close()
         vb.drain()
         assert sum(s.rejected_writes for s in vb.emulator.servos) == 0
+
+
+@pytest.mark.parametrize("kind", ["folder", "file", "dev_null"])
+def test_a_path_that_is_no_serial_port_is_named_so(tmp_path, kind):
+    """A folder, a regular file or a device that takes no serial settings (/dev/null) is refused as 'not a serial
+    port', not with pyserial's 'Inappropriate ioctl for device'."""
+    from b2h_robot.bus.port import PortLost, make_port
+
+    path = {"folder": tmp_path, "file": tmp_path / "notes.txt", "dev_null": "/dev/null"}[kind]
+    if kind == "file":
+        path.write_text("x")
+    port = make_port("dynamixel", str(path), 57600)
+    with pytest.raises(PortLost, match=rf"^{path}: not a serial port \(expected a tty such as /dev/ttyUSB0"):
+        port.open()
+    assert not port.is_open

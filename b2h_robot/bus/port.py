@@ -29,8 +29,10 @@ What this layer adds to the SDKs:
 
 from __future__ import annotations
 
+import errno
 import os
 import select
+import stat
 import termios
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
@@ -94,6 +96,10 @@ class BlockReply:
 def _sdk_missing(extra: str, module: str) -> ImportError:
     return ImportError(f"the {module!r} package is needed for this bus; "
                        f"install it with pip install 'b2h-robot[{extra}]'")
+
+
+NOT_A_SERIAL_PORT = ("not a serial port (expected a tty such as /dev/ttyUSB0, /dev/ttyACM0 or the path "
+                     "'b2h-robot hw emulate' prints)")
 
 
 def _counting_port_class(base: type, latency_ms: float, counters: PortCounters) -> type:
@@ -174,11 +180,15 @@ class ServoPort(ABC):
             return
         if not os.path.exists(self.path):
             raise PortLost(f"{self.path}: no such serial port")
+        if os.name == "posix" and not stat.S_ISCHR(os.stat(self.path).st_mode):  # a folder, a file, a pipe
+            raise PortLost(f"{self.path}: {NOT_A_SERIAL_PORT}")
         port = self._make_port()
         try:
             if not port.setBaudRate(self.baud):
                 raise BusError(f"{self.path}: the SDK refuses baud {self.baud}")
         except OSError as e:
+            if getattr(e, "errno", None) == errno.ENOTTY or "Inappropriate ioctl" in str(e):  # /dev/null, a sound card
+                raise PortLost(f"{self.path}: {NOT_A_SERIAL_PORT}: it takes no serial settings ({e})") from None
             raise PortLost(f"{self.path}: cannot open: {e}") from None
         self._port = port
 
