@@ -63,7 +63,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from b2h_robot.common.paths import check_output_path
+    from b2h_robot.common.paths import check_output_path, unique_paths
     from b2h_robot.evaluate.baselines import MedianHandPose, NearestNeighbourSegments, StillHand
     from b2h_robot.evaluate.dataset import collect_clips, resample_clip
     from b2h_robot.evaluate.report import PlannedPredictor, evaluate, format_table, plot_errors
@@ -89,7 +89,10 @@ def run(args: argparse.Namespace) -> int:
     licences = licence_lines(gen.metadata.get(md.KEY_TRAINING_DATA, {}))
     for line in licences:
         print(f"model {gen.path}: licence of its training data: {line}", file=sys.stderr)
-    clips, part = _dataset_clips(args, args.data, gen.fps, args.part, "--data")
+    args.data = unique_paths(args.data, "--data")  # dataset roots do not read through collect_clips
+    if args.train_data:
+        args.train_data = unique_paths(args.train_data, "--train-data")
+    clips, part = _dataset_clips(args, args.data, gen.fps, args.part)
     if clips is None:
         clips = collect_clips(args.data, what="--data")
         for c in clips:
@@ -104,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
     }
     nn_info = None
     if args.train_data:
-        train, _ = _dataset_clips(args, args.train_data, gen.fps, "train", "--train-data")
+        train, _ = _dataset_clips(args, args.train_data, gen.fps, "train")
         if train is None:
             train = collect_clips(args.train_data, what="--train-data")
             for c in train:
@@ -168,24 +171,20 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _dataset_clips(args: argparse.Namespace, paths: list[str], fps: float, part: str | None, what: str):
-    """(clips of one part of the dataset split, the part) when ``paths`` are dataset roots, else (None, None).
-    A root given twice (or inside another) is read once, with a note naming ``what`` (the option)."""
-    from b2h_robot.common.paths import drop_repeated_paths, note_repeated_paths
+def _dataset_clips(args: argparse.Namespace, paths: list[str], fps: float, part: str | None):
+    """(clips of one part of the dataset split, the part) when ``paths`` are dataset roots, else (None, None)."""
     from b2h_robot.train.data_sources import detect_datasets, split_from_datasets
 
-    kept, dropped = drop_repeated_paths(paths)
-    datasets = detect_datasets(kept)
+    datasets = detect_datasets(paths)
     if datasets is None:
-        return None, None  # clip files: collect_clips drops repeats and says so
-    note_repeated_paths(dropped, what)
+        return None, None
     wanted = [part] if part else ["test", "val"]
     split = split_from_datasets(datasets, fps=fps, test_speakers=args.test_speakers, val_fraction=args.val_fraction,
                                 seed=args.seed, parts_wanted=wanted)
     chosen = part or ("test" if split.test else "val")
     clips = getattr(split, chosen)
     if not clips:
-        raise ValueError(f"{[str(p) for p in kept]}: the {chosen} part of the split holds no usable takes")
+        raise ValueError(f"{[str(p) for p in paths]}: the {chosen} part of the split holds no usable takes")
     print(f"scoring the {chosen} part of {', '.join(r['dataset'] for r in split.sources)}: {len(clips)} takes "
           f"({split.sources[0]['split']})", file=sys.stderr)
     return clips, chosen

@@ -7,6 +7,7 @@ import json
 import sys
 from typing import Any
 
+from b2h_robot.common.paths import unique_paths
 from b2h_robot.train import args as train_args
 from b2h_robot.train.run_checks import (
     CreatedFolders,
@@ -14,7 +15,6 @@ from b2h_robot.train.run_checks import (
     check_checkpoints,
     check_options,
     prepare_outputs,
-    unique_data_paths,
 )
 
 NAME = "train"
@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     from b2h_robot.train.trainer import TrainingDiverged
 
     check_options(args)  # every option before any data is read: a wrong value costs seconds, not a training run
-    args.data = unique_data_paths(args.data)
+    args.data = unique_paths(args.data, "--data")
     made = CreatedFolders()
     ok = False
     try:

@@ -54,6 +54,16 @@ def note_repeated_paths(dropped: Sequence[str], what: str, *, most: int = 5) -> 
           flush=True)
 
 
+def unique_paths(paths: Sequence[P], what: str) -> list[P]:
+    """``paths`` (one option's, named by ``what``: ``--data``) without those :func:`drop_repeated_paths` drops, with
+    its note line.  Made before the data is read: dataset roots and ``--mmap`` read their paths without
+    :func:`collect_clips <b2h_robot.evaluate.dataset.collect_clips>` (which drops the same repeats of the clip paths
+    it reads)."""
+    kept, dropped = drop_repeated_paths(paths)
+    note_repeated_paths(dropped, what)
+    return kept
+
+
 def check_output_path(path: str | Path, what: str) -> Path:
     """``path`` as a :class:`Path` once it can be written: not a folder, its folder exists (created if need be)
     and a file can be made in it.  ``what`` names the option in the message (``record:out.npz``, ``--metrics-out``)."""

@@ -365,13 +365,13 @@ def main(argv: list[str] | None = None) -> int:
     """``torchrun ... -m b2h_robot.train.distributed ARGS``: ``b2h-robot train --distributed ARGS``."""
     import argparse
 
+    from b2h_robot.common.paths import unique_paths
     from b2h_robot.train.args import add_arguments, config_from_args
     from b2h_robot.train.run_checks import (
         CreatedFolders,
         check_checkpoints,
         check_options,
         prepare_outputs,
-        unique_data_paths,
     )
     from b2h_robot.train.trainer import TrainingDiverged
 
@@ -385,7 +385,7 @@ def main(argv: list[str] | None = None) -> int:
     prog = parser.prog
     try:  # the checks of b2h-robot train, in its order, before any data is read
         check_options(args)
-        args.data = unique_data_paths(args.data)
+        args.data = unique_paths(args.data, "--data")
     except ValueError as e:
         print(f"{prog}: {e}", file=sys.stderr)
         return 2

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from b2h_robot.common.paths import CreatedFolders, drop_repeated_paths, note_repeated_paths
+from b2h_robot.common.paths import CreatedFolders
 from b2h_robot.model.generator import max_threads
 from b2h_robot.train import args as train_args
 
@@ -124,16 +124,6 @@ def check_options(args: argparse.Namespace) -> None:
         folders = [str(p) for p in paths if p is not None and Path(p).is_dir()]
         if folders:
             raise ValueError(f"{flag}: {', '.join(folders)} is a folder; expected a checkpoint file (.pt)")
-
-
-def unique_data_paths(paths: list[str]) -> list[str]:
-    """``--data`` without the paths given twice or inside another given folder (their clips would be read twice,
-    and one clip could land in training and validation); a note line names the ones dropped.  Made here, before
-    the data is read, because dataset roots and ``--mmap`` read their paths without :func:`collect_clips
-    <b2h_robot.evaluate.dataset.collect_clips>` (which drops the same repeats of the clip paths it reads)."""
-    kept, dropped = drop_repeated_paths(paths)
-    note_repeated_paths(dropped, "--data")
-    return kept
 
 
 def prepare_outputs(args: argparse.Namespace, made: CreatedFolders) -> None:
