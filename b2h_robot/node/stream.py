@@ -133,9 +133,8 @@ class StreamConfig:
             return ValueError(f"stream.{field} {msg}, got {getattr(self, field)!r}")
 
         if not isinstance(self.lookahead_frames, int) or not 0 <= self.lookahead_frames < window_frames:
-            note = (" (below the model's streaming window: at most 31 for the shipped models)"
-                    if window_frames == MODEL_WINDOW_FRAMES else " (below the model's streaming window)")
-            raise bad("lookahead_frames", f"must be an integer in [0, {window_frames - 1}]{note}")
+            raise bad("lookahead_frames", f"must be an integer in [0, {window_frames - 1}] (below the model's "
+                                          "streaming window, checked again against it when the node starts)")
         if not isinstance(self.infer_every_ticks, int) or self.infer_every_ticks < 0:
             raise bad("infer_every_ticks", "must be an integer >= 1 (0 = auto)")
         b = self.blend_ticks
