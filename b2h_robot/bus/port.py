@@ -24,7 +24,7 @@ What this layer adds to the SDKs:
   adapter's latency configurable (the SDKs hard-code 16 ms; an FTDI adapter set to 1 ms is faster).
 * **No spinning while a reply is on its way.**  The SDKs open the port with ``timeout=0`` and poll it in a loop
   until the reply is complete or the packet times out; here each read first sleeps in ``select()`` until a byte
-  arrives or the time-out ends (POSIX), so waiting for a servo costs no CPU.
+  arrives or the time-out ends (at once when bytes are waiting), so waiting for a servo costs no CPU.
 """
 
 from __future__ import annotations
@@ -123,18 +123,18 @@ def _counting_port_class(base: type, latency_ms: float, counters: PortCounters) 
             """Sleep until a byte arrives or the packet's time-out ends, instead of the SDK's spin: its reply loops
             call readPort on a port opened with ``timeout=0`` until the reply is complete, at 100 % of a core for
             the whole round trip (the adapter's latency, the servo's return delay, the wire time)."""
-            ser = self.ser
-            if self._fd is None or ser.in_waiting:
+            fd = self._fd
+            if fd is None:
                 return
             remaining_s = (self.packet_timeout - (self.getCurrentTime() - self.packet_start_time)) / 1e3
             if remaining_s > 0:
-                select.select([self._fd], [], [], remaining_s)
+                select.select([fd], [], [], remaining_s)
 
         @property
         def _fd(self) -> int | None:
-            """The port's file descriptor where select() can wait on it (POSIX), else None (spin as the SDK does)."""
+            """The port's file descriptor for select() (None: spin as the SDK does)."""
             try:
-                return self.ser.fileno() if os.name == "posix" else None
+                return self.ser.fileno()
             except (AttributeError, OSError, ValueError):
                 return None
 
@@ -180,7 +180,7 @@ class ServoPort(ABC):
             return
         if not os.path.exists(self.path):
             raise PortLost(f"{self.path}: no such serial port")
-        if os.name == "posix" and not stat.S_ISCHR(os.stat(self.path).st_mode):  # a folder, a file, a pipe
+        if not stat.S_ISCHR(os.stat(self.path).st_mode):  # a folder, a file, a pipe
             raise PortLost(f"{self.path}: {NOT_A_SERIAL_PORT}")
         port = self._make_port()
         try:
