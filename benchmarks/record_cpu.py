@@ -30,7 +30,6 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from b2h_robot.formats import ros2_bag as bag  # noqa: E402
-from b2h_robot.formats import ros2_cdr as cdr  # noqa: E402
 from b2h_robot.retarget.command import RobotCommand  # noqa: E402
 from b2h_robot.sinks.base import NodeFrame  # noqa: E402
 
@@ -61,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
 
     frames = _frames(a.frames)
     reference = serialize_dynamic(bag.TF_MESSAGE, bag.msgdef(bag.TF_MESSAGE))[bag.TF_MESSAGE]
-    tf = cdr.TfEncoder(bag.FRAME_TREE.parents, bag.FRAME_TREE.children, bag.FRAME_TREE.translations_m)
+    tf = bag.TF_ENCODER  # the recorder's
     ours, theirs = [], []
     for i, f in enumerate(frames):
         t_ns = 1_798_000_000_000_000_000 + i * 16_666_667

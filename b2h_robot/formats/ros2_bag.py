@@ -185,8 +185,11 @@ def frame_quaternions(arms_aa: np.ndarray, hands_aa: np.ndarray) -> np.ndarray:
 #: the ``/tf`` message of :data:`FRAME_TREE` from a template (the recorder writes it; the reader takes the
 #: quaternions back out of messages with exactly that layout)
 TF_ENCODER = TfEncoder(FRAME_TREE.parents, FRAME_TREE.children, FRAME_TREE.translations_m)
-#: rows of :data:`FRAME_TREE` whose rotation is a pose joint, and what each is: arm ``i`` / hand ``side, j``
-_POSE_ROWS = np.array([k for k, src in enumerate(FRAME_TREE.sources) if src[0] in ("arm", "hand")])
+N_POSE_FRAMES = len(ARM_JOINTS) + 2 * len(HAND_JOINTS)
+#: the frame of :data:`FRAME_TREE` of each pose joint, in :func:`frame_quaternions`' stack order: the 6 arm joints,
+#: then the 2 x 16 hand joints (the inverse of ``_ROTATION_INDEX`` on those rows)
+_POSE_ROWS = np.array([int(np.flatnonzero(_ROTATION_INDEX == r)[0]) for r in range(N_POSE_FRAMES)])
+_CHILD_INDEX = {c: k for k, c in enumerate(FRAME_TREE.children)}
 
 
 def tf_message(arms_aa: np.ndarray, hands_aa: np.ndarray, t_ns: int) -> dict[str, Any]:
@@ -211,7 +214,7 @@ def tf_message(arms_aa: np.ndarray, hands_aa: np.ndarray, t_ns: int) -> dict[str
 
 def pose_rotations(transforms: list[tuple[str, np.ndarray]]) -> tuple[np.ndarray, int]:
     """(child frame, quaternion (x, y, z, w)) pairs -> the quaternions of :data:`FRAME_TREE`'s pose frames
-    (``(N_POSE_FRAMES, 4)``, in the tree's order; identity where missing) and how many of them were found."""
+    (``(N_POSE_FRAMES, 4)``: the arm joints, then both hands'; identity where missing) and how many were found."""
     q = np.zeros((len(FRAME_TREE.children), 4))
     q[:, 3] = 1.0
     seen = np.zeros(len(FRAME_TREE.children), dtype=bool)
@@ -227,18 +230,8 @@ def poses_from_rotations(rotations: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     """Pose-frame quaternions ``(T, N_POSE_FRAMES, 4)`` (:func:`pose_rotations`' order) -> (arms_aa (T, 6, 3),
     hands_aa (T, 2, 16, 3)), in one conversion."""
     aa = quat_to_aa(np.asarray(rotations, dtype=np.float64))
-    arms = np.zeros((len(aa), len(ARM_JOINTS), 3))
-    hands = np.zeros((len(aa), 2, len(HAND_JOINTS), 3))
-    for col, k in enumerate(_POSE_ROWS):
-        src = FRAME_TREE.sources[k]
-        if src[0] == "arm":
-            arms[:, src[1]] = aa[:, col]
-        else:
-            hands[:, src[1], src[2]] = aa[:, col]
-    return arms, hands
-
-
-_CHILD_INDEX = {c: k for k, c in enumerate(FRAME_TREE.children)}
+    n_arm = len(ARM_JOINTS)
+    return aa[:, :n_arm], aa[:, n_arm:].reshape(len(aa), 2, len(HAND_JOINTS), 3)
 
 
 # ------------------------------------------------------------------------------------------ reading
@@ -249,9 +242,6 @@ def _mcap_reader():
     except ImportError as e:
         raise ImportError(f"reading .mcap recordings needs the mcap libraries: {EXTRA_HINT}") from e
     return make_reader, DecoderFactory
-
-
-N_POSE_FRAMES = sum(1 for s in FRAME_TREE.sources if s[0] in ("arm", "hand"))
 
 
 def read_mcap_motion(path: str | Path, *, partial: bool = False) -> Clip:

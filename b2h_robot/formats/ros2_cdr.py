@@ -149,6 +149,7 @@ class TfEncoder:
         fixed[self._stamp_bytes] = False
         fixed[self._quat_bytes] = False
         self._fixed_bytes = np.flatnonzero(fixed)
+        self._fixed_values = self._template[self._fixed_bytes]
 
     def encode(self, quats_xyzw: np.ndarray, t_ns: int) -> bytes:
         """The message for rotations ``(n, 4)`` (x, y, z, w) at ``t_ns`` (nanoseconds since the epoch)."""
@@ -168,6 +169,6 @@ class TfEncoder:
         if len(data) != len(self._template):
             return None
         buf = np.frombuffer(data, dtype=np.uint8)
-        if not np.array_equal(buf[self._fixed_bytes], self._template[self._fixed_bytes]):
+        if not np.array_equal(buf[self._fixed_bytes], self._fixed_values):
             return None
         return buf[self._quat_bytes].view("<f8").reshape(self.n, 4).astype(np.float64)
