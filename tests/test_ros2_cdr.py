@@ -18,11 +18,23 @@ def _reference(datatype: str):
     return serialize_dynamic(datatype, bag.msgdef(datatype))[datatype]
 
 
+def _stamp(t_ns: int) -> dict:
+    sec, nanosec = cdr.split_stamp(t_ns)
+    return {"sec": sec, "nanosec": nanosec}
+
+
 def _header(t_ns: int) -> dict:
-    return {"stamp": bag.stamp(t_ns), "frame_id": ""}
+    return {"stamp": _stamp(t_ns), "frame_id": ""}
 
 
 STAMPS_NS = [0, 1, 999_999_999, 1_000_000_000, 1_798_185_526_405_307_123, 2**31 * 1_000_000_000 - 1]
+
+
+def test_split_stamp_is_whole_seconds_and_the_nanoseconds_left():
+    assert cdr.split_stamp(0) == (0, 0) and cdr.split_stamp(999_999_999) == (0, 999_999_999)
+    assert cdr.split_stamp(1_798_185_526_405_307_123) == (1_798_185_526, 405_307_123)
+    header = bag.tf_message(np.zeros((6, 3)), np.zeros((2, 16, 3)), 2_000_000_001)["transforms"][0]["header"]
+    assert header["stamp"] == {"sec": 2, "nanosec": 1}
 
 
 @pytest.mark.parametrize("t_ns", STAMPS_NS)
@@ -43,7 +55,7 @@ def test_tf_encoder_of_any_tree_and_its_errors():
     transforms = []
     for k, (parent, child) in enumerate(zip(parents, children, strict=True)):
         transforms.append({
-            "header": {"stamp": bag.stamp(5), "frame_id": parent},
+            "header": {"stamp": _stamp(5), "frame_id": parent},
             "child_frame_id": child,
             "transform": {"translation": dict(zip("xyz", map(float, tr[k]), strict=True)),
                           "rotation": dict(zip("xyzw", map(float, q[k]), strict=True))},

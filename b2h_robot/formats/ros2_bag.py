@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from b2h_robot.formats.clip import Clip, ClipFormatError, check_fps
-from b2h_robot.formats.ros2_cdr import TfEncoder
+from b2h_robot.formats.ros2_cdr import TfEncoder, split_stamp
 from b2h_robot.skeleton.body import BODY_POINTS, arm_fk
 from b2h_robot.skeleton.hand import HAND_PARENTS, hand_fk, rest_joint_positions
 from b2h_robot.skeleton.joints import ARM_JOINTS, FINGERS, FINGERTIP_KEYPOINTS, HAND_JOINTS, HANDS
@@ -99,10 +99,6 @@ def msgdef(datatype: str) -> str:
     short = datatype.replace("/msg/", "/")
     parts = [_DEFS[short]] + [f"{_SEP}\nMSG: {d}\n{_DEFS[d]}" for d in _DEPS[short]]
     return "\n".join(parts)
-
-
-def stamp(t_ns: int) -> dict[str, int]:
-    return {"sec": int(t_ns // 1_000_000_000), "nanosec": int(t_ns % 1_000_000_000)}
 
 
 # ------------------------------------------------------------------------------------------ the frame tree
@@ -195,7 +191,8 @@ _CHILD_INDEX = {c: k for k, c in enumerate(FRAME_TREE.children)}
 def tf_message(arms_aa: np.ndarray, hands_aa: np.ndarray, t_ns: int) -> dict[str, Any]:
     """A ``tf2_msgs/TFMessage`` (as a dict for the CDR encoder) of the whole tree for one pose."""
     q = frame_quaternions(arms_aa, hands_aa)
-    st = stamp(t_ns)
+    sec, nanosec = split_stamp(t_ns)
+    st = {"sec": sec, "nanosec": nanosec}
     tr = FRAME_TREE.translations_m
     return {
         "transforms": [
