@@ -94,7 +94,7 @@ def test_bad_files_and_values_are_one_line_and_exit_2(tmp_path, capsys, monkeypa
         (["hw", "ping", "--port", "/dev/ttyNOPE"], "give --protocol"),
         (["hw", "ping", "--port", "/dev/ttyNOPE", "--protocol", "dynamixel", "--id", "300"], "0..252, got [300]"),
         (["hw", "set-id", "--port", "/dev/ttyNOPE", "--protocol", "feetech-sts", "--id", "1", "--new-id", "254"],
-         "--new-id must be in 0..252"),
+         "--new-id must be a servo ID in 0..252, got 254"),
         (["hw", "ping", "--port", "/dev/ttyNOPE", "--protocol", "feetech-sts", "--hand", "leap_right"],
          "does not match"),
         (["hw", "emulate", "--protocol", "dynamixel", "--seconds", "0"], "--seconds must be > 0"),

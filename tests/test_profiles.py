@@ -191,6 +191,13 @@ def test_structural_errors(tmp_path):
         load_hand_profile(_write(tmp_path, "other", text))
     with pytest.raises(HandProfileError, match="duplicate servo ID"):
         load_hand_profile(_write(tmp_path, "leap_right", text.replace("id = 1\n", "id = 0\n", 1)))
+    from b2h_robot.bus.family import MAX_SERVO_ID
+
+    last = text.replace("id = 15\n", f"id = {MAX_SERVO_ID}\n", 1)  # the bus's highest ID is a servo's; one more is not
+    assert MAX_SERVO_ID in [a.id for a in load_hand_profile(_write(tmp_path, "leap_right", last)).actuators]
+    too_high = rf"'actuators\[15\]\.id': servo ID must be in 0\.\.{MAX_SERVO_ID}, got 253$"
+    with pytest.raises(HandProfileError, match=too_high):
+        load_hand_profile(_write(tmp_path, "leap_right", text.replace("id = 15\n", "id = 253\n", 1)))
     with pytest.raises(HandProfileError, match="not valid TOML"):
         load_hand_profile(_write(tmp_path, "leap_right", text + "\n[[[broken"))
     with pytest.raises(HandProfileError, match="unknown hand profile 'nope'"):

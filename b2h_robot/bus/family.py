@@ -35,7 +35,11 @@ from b2h_robot.bus.tables import (
     ServoModel,
 )
 
-__all__ = ["ServoFamily", "FAMILIES", "SERVO_PROTOCOLS", "family", "RegisterWriter"]
+__all__ = ["ServoFamily", "FAMILIES", "MAX_SERVO_ID", "SERVO_PROTOCOLS", "family", "RegisterWriter"]
+
+#: the highest ID a servo may take on any of the families' buses: 253-255 are the protocols' reserved and broadcast
+#: IDs (hand profiles and ``b2h-robot hw`` refuse higher ones)
+MAX_SERVO_ID = 252
 
 
 class RegisterWriter(Protocol):

@@ -18,10 +18,7 @@ import sys
 import time
 from pathlib import Path
 
-from b2h_robot.bus.family import FAMILIES, SERVO_PROTOCOLS
-
-#: the highest ID a servo may take: 253-255 are the protocols' reserved and broadcast IDs
-MAX_SERVO_ID = 252
+from b2h_robot.bus.family import FAMILIES, MAX_SERVO_ID, SERVO_PROTOCOLS
 
 NAME = "hw"
 HELP = "servo bring-up: scan, ping, status, calibrate, set-id; emulate a virtual bus"
@@ -430,8 +427,7 @@ def _set_id(args) -> int:
     from b2h_robot.bus.tables import model_by_number
 
     _check_servo_id(args.old_id, "--id")
-    if not 0 <= args.new_id <= MAX_SERVO_ID:
-        raise ValueError(f"--new-id must be in 0..{MAX_SERVO_ID}, got {args.new_id}")
+    _check_servo_id(args.new_id, "--new-id")
     if args.new_id == args.old_id:
         raise ValueError(f"--new-id {args.new_id} is the servo's ID already (--id); nothing to change")
     profile = _profile(args)

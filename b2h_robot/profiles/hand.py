@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from b2h_robot.bus.family import FAMILIES, SERVO_PROTOCOLS
+from b2h_robot.bus.family import FAMILIES, MAX_SERVO_ID, SERVO_PROTOCOLS
 from b2h_robot.common.validate import ConfigError, Fields, read_toml
 from b2h_robot.resources import resource_dir
 from b2h_robot.skeleton.joints import FINGERS
@@ -371,8 +371,8 @@ def _parse(raw: dict, path: Path) -> HandProfile:
         a.update(a0)
         a["registers"] = regs
         aid = c.get(a, "id", pre, int)
-        if not 0 <= aid <= 252:
-            raise c.fail(f"{pre}.id", "servo ID must be in 0..252", aid)
+        if not 0 <= aid <= MAX_SERVO_ID:
+            raise c.fail(f"{pre}.id", f"servo ID must be in 0..{MAX_SERVO_ID}", aid)
         if aid in [x.id for x in actuators]:
             raise c.fail(f"{pre}.id", "duplicate servo ID on one bus", aid)
         pre = f"actuators[{i}] (id {aid})"
