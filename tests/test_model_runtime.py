@@ -113,8 +113,11 @@ def test_missing_and_foreign_model_files(tmp_path):
     with pytest.raises(FileNotFoundError, match="not found"):
         HandGenerator(tmp_path / "nope.onnx")
     (tmp_path / "junk.onnx").write_bytes(b"not an onnx file")
-    with pytest.raises(ValueError, match="not a loadable ONNX model"):
+    with pytest.raises(ValueError, match="not a loadable ONNX model") as e:
         HandGenerator(tmp_path / "junk.onnx")
+    assert "\n" not in str(e.value)  # onnxruntime's own message folded into one line
+    with pytest.raises(IsADirectoryError, match="a folder, expected an ONNX model file"):
+        HandGenerator(tmp_path)  # every caller (node, eval, bench) gets the one message, not onnxruntime's
 
 
 # -- torch <-> onnxruntime parity (needs the train extra) -----------------------------------------

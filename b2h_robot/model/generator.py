@@ -80,22 +80,13 @@ def _finite(x: np.ndarray, name: str, what: str = "input") -> None:
 
 def open_generator(spec: str | Path | None, option: str = "--model", **kw):
     """The :class:`~b2h_robot.model.HandGenerator` a user names with ``option`` (a path, a shipped model's name;
-    None: the shipped default), as ``bench`` and ``info`` open it: a folder, a missing file, a file onnxruntime
-    cannot load ("not a loadable ONNX model") and an ONNX model that is not a b2h-robot generator are each one
-    error naming the file."""
-    path = model_path(spec)
-    if path.is_dir():
-        raise IsADirectoryError(f"{option} {path}: a folder, expected an ONNX model file")
-    if not path.is_file():
+    None: the shipped default), as ``bench`` and ``info`` open it: :class:`HandGenerator`'s own one-line errors
+    (a folder, a missing file, a file onnxruntime cannot load, an ONNX model that is not a b2h-robot generator),
+    a missing file's named by the option and the spelling the user gave."""
+    if not model_path(spec).exists():
         names = ", ".join(SHIPPED_MODELS)
         raise FileNotFoundError(f"{option} {spec}: no such file (a path, or a shipped model: {names})")
-    try:
-        return HandGenerator(path, **kw)
-    except ValueError as e:
-        text = str(e)
-        if "\n" not in text.strip():
-            raise
-        raise ValueError(" ".join(text.split())) from None  # (onnxruntime's messages can span lines)
+    return HandGenerator(spec, **kw)
 
 
 class HandGenerator:
@@ -109,6 +100,8 @@ class HandGenerator:
         import onnxruntime as ort
 
         self.path = model_path(path)
+        if self.path.is_dir():
+            raise IsADirectoryError(f"generator model {self.path}: a folder, expected an ONNX model file")
         if not self.path.is_file():
             names = ", ".join(SHIPPED_MODELS)
             raise FileNotFoundError(f"generator model {self.path} not found (a path, or a shipped model: {names})")
@@ -125,7 +118,8 @@ class HandGenerator:
         try:
             self._session = ort.InferenceSession(str(self.path), sess_options=opts, providers=["CPUExecutionProvider"])
         except Exception as e:  # onnxruntime raises its own exception types
-            raise ValueError(f"{self.path}: not a loadable ONNX model ({e})") from None
+            why = " ".join(str(e).split())  # onnxruntime's messages can span lines; an error here is one line
+            raise ValueError(f"{self.path}: not a loadable ONNX model ({why})") from None
         raw = self._session.get_modelmeta().custom_metadata_map
         self.metadata: dict[str, Any] = md.decode_metadata(dict(raw), str(self.path))
         self.fps: float = self.metadata[md.KEY_FPS]
