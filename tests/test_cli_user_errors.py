@@ -113,6 +113,38 @@ def test_bad_files_and_values_are_one_line_and_exit_2(tmp_path, capsys, monkeypa
         main(["info", "--model", str(garbage)])
 
 
+def test_show_convert_demo_and_synth_refusals_are_raised_and_reported_by_main(tmp_path, capsys, monkeypatch):
+    """The commands raise their refusals (ValueError); b2h_robot.cli.main prints them, the same words as before."""
+    clip = str(_clip(tmp_path))  # 60 frames at 30 fps
+    (tmp_path / "nothing").mkdir()
+    png, npz = str(tmp_path / "x.png"), str(tmp_path / "x.npz")
+    calls = [
+        (["show", clip, "--out", png, "--dpi", "5"], "--dpi must be 10 to 600, got 5"),
+        (["show", clip, "--out", png, "--start-s", "5"], "empty time range 5.0..None s (clip is 2.00 s)"),
+        (["show", clip, "--out", str(tmp_path / "x.gif")], f"--out {tmp_path / 'x.gif'}: expected a picture file"),
+        (["convert", clip, "--out", npz, "--fps", "30"],
+         "--fps resamples the takes of a dataset root; a file keeps its own rate"),
+        (["convert", str(tmp_path / "nothing"), "--out", npz], "no input files"),
+        (["convert", clip, "--out", str(tmp_path / "x.txt")],
+         f"--out {tmp_path / 'x.txt'}: convert writes canonical clips (.npz), not .txt files"),
+        (["demo", "--out", str(tmp_path / "d"), "--seconds", "0.5"], "--seconds must be in [1, 600], got 0.5"),
+        (["synth", "--out", str(tmp_path / "c"), "--minutes", "0.05", "--idle-arms", str(tmp_path / "no_idle")],
+         f"--idle-arms: {tmp_path / 'no_idle'}: idle arm recordings not found"),
+    ]
+    hint = f"  ({TRACEBACK_ENV}=1 shows the traceback)"
+    for argv, words in calls:
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err.splitlines()
+        assert err[-2].startswith(f"b2h-robot {argv[0]}: {words}") and err[-1] == hint, (argv, err)
+        assert sum(line.startswith("b2h-robot ") for line in err) == 1, err  # printed once, by main
+    monkeypatch.setenv(TRACEBACK_ENV, "1")
+    for argv, words in calls:  # raised, not printed: with the traceback asked for, the error itself comes out
+        with pytest.raises(ValueError) as e:
+            main(argv)
+        assert str(e.value).startswith(words), (argv, str(e.value))
+    assert not (tmp_path / "d").exists() and not (tmp_path / "c").exists() and not Path(npz).exists()
+
+
 def test_a_user_error_ends_with_the_traceback_hint_the_docs_explain(capsys):
     from pathlib import Path
 

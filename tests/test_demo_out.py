@@ -8,14 +8,15 @@ import json
 
 import numpy as np
 
-from b2h_robot.cli.main import main
+from b2h_robot.cli.main import TRACEBACK_ENV, main
 
 QUICK = ["--seconds", "1", "--no-sim"]
 
 
 def _one_line(capsys) -> str:
+    """The refusal's one line, printed by b2h_robot.cli.main (its hint on the traceback after it, nothing else)."""
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1, err
+    assert len(err) == 2 and err[1] == f"  ({TRACEBACK_ENV}=1 shows the traceback)", err
     return err[0]
 
 

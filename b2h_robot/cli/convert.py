@@ -76,46 +76,31 @@ def run(args: argparse.Namespace) -> int:
     from b2h_robot.formats.ros2_bag import truncation_warning
     from b2h_robot.progress import progress
 
+    # a wrong value, a joint map or dataset root that cannot be read (a ClipFormatError), an --out that does not fit
+    # the inputs: a ValueError, which b2h_robot.cli.main reports in one line, exit 2
     fps_wrong = None if args.fps is None else fps_problem(args.fps)
     if fps_wrong is not None:
-        print(f"b2h-robot convert: --fps {fps_wrong}", file=sys.stderr)
-        return 2
-    jm = None
-    if args.joint_map:
-        try:
-            jm = get_joint_map(args.joint_map)
-        except ClipFormatError as e:
-            print(f"b2h-robot convert: {e}", file=sys.stderr)
-            return 2
+        raise ValueError(f"--fps {fps_wrong}")
+    jm = get_joint_map(args.joint_map) if args.joint_map else None
     if len(args.inputs) == 1:
         from b2h_robot.formats.datasets import detect_dataset
 
-        try:
-            ds = detect_dataset(args.inputs[0])
-        except ClipFormatError as e:
-            print(f"b2h-robot convert: {e}", file=sys.stderr)
-            return 2
+        ds = detect_dataset(args.inputs[0])
         if ds is not None:
             return _convert_dataset(ds, args)
     if args.fps is not None:
-        print("b2h-robot convert: --fps resamples the takes of a dataset root; a file keeps its own rate",
-              file=sys.stderr)
-        return 2
+        raise ValueError("--fps resamples the takes of a dataset root; a file keeps its own rate")
     files = _expand(args.inputs)
     if not files:
-        print("b2h-robot convert: no input files", file=sys.stderr)
-        return 2
+        raise ValueError("no input files")
     out = Path(args.out)
     single = len(files) == 1 and not (out.is_dir() or str(args.out).endswith(("/", "\\")))
     if single and out.suffix and out.suffix.lower() != ".npz":
-        print(f"b2h-robot convert: --out {out}: convert writes canonical clips (.npz), not {out.suffix} files; "
-              f"give a path ending in .npz (or a folder, ending in /)", file=sys.stderr)  # fmt: skip
-        return 2
+        raise ValueError(f"--out {out}: convert writes canonical clips (.npz), not {out.suffix} files; "
+                         f"give a path ending in .npz (or a folder, ending in /)")  # fmt: skip
     if not single:
         if (out.exists() and not out.is_dir()) or (not out.exists() and out.suffix.lower() == ".npz"):
-            print(f"b2h-robot convert: --out {out}: {len(files)} inputs need an output folder, not a file",
-                  file=sys.stderr)
-            return 2
+            raise ValueError(f"--out {out}: {len(files)} inputs need an output folder, not a file")
         out.mkdir(parents=True, exist_ok=True)
     failures: list[tuple[Path, str]] = []
     written = 0
@@ -165,8 +150,7 @@ def _convert_dataset(ds, args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():
-        print(f"b2h-robot convert: --out {out}: a dataset needs an output folder, not a file", file=sys.stderr)
-        return 2
+        raise ValueError(f"--out {out}: a dataset needs an output folder, not a file")
     print(f"{ds.root}: {ds.info.title}, layout {ds.info.layout}; {len(ds.takes)} takes; licence {ds.info.licence}",
           file=sys.stderr)
     rec = convert_dataset(ds, out, fps=args.fps, quiet=args.quiet)

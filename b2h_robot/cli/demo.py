@@ -164,7 +164,6 @@ def out_folder_problem(out_arg: str) -> str | None:
 def run(args: argparse.Namespace) -> int:
     import json
     import os
-    import sys
     import time
     from pathlib import Path
 
@@ -183,17 +182,14 @@ def run(args: argparse.Namespace) -> int:
     from b2h_robot.sources.replay import ReplaySource
 
     t_start = time.perf_counter()
-    if not 1.0 <= args.seconds <= 600:
-        print(f"b2h-robot demo: --seconds must be in [1, 600], got {args.seconds}", file=sys.stderr)
-        return 2
+    if not 1.0 <= args.seconds <= 600:  # a wrong value: b2h_robot.cli.main reports the ValueError, exit 2
+        raise ValueError(f"--seconds must be in [1, 600], got {args.seconds}")
     lo, hi = RATE_RANGE_HZ
     if not lo <= args.rate <= hi:  # the bounds of [node] rate_hz (b2h-robot run)
-        print(f"b2h-robot demo: --rate must be a number of Hz in [{lo:g}, {hi:g}], got {args.rate}", file=sys.stderr)
-        return 2
+        raise ValueError(f"--rate must be a number of Hz in [{lo:g}, {hi:g}], got {args.rate}")
     problem = out_folder_problem(args.out)
     if problem is not None:
-        print(f"b2h-robot demo: {problem}", file=sys.stderr)
-        return 2
+        raise ValueError(problem)
     with output_folder(args.out, "--out") as out:  # a file there is refused; no empty folder is left if this fails
         for name in DEMO_OUTPUTS:  # a previous demo's files go first: a run without the video (--no-sim, no
             (out / name).unlink(missing_ok=True)  # mujoco) must not leave the last run's video beside its outputs

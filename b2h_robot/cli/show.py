@@ -34,38 +34,28 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from b2h_robot.formats.clip import ClipFormatError
     from b2h_robot.formats.reader import read_motion
     from b2h_robot.formats.ros2_bag import truncation_warning
 
+    # wrong values and an input that is not what it should be are a user's mistakes: a ValueError (a
+    # ClipFormatError from the reader), which b2h_robot.cli.main reports in one line, exit 2
     if not 1 <= args.frames <= MAX_FRAMES:
-        print(f"b2h-robot show: --frames must be 1 to {MAX_FRAMES} (one panel each), got {args.frames}",
-              file=sys.stderr)
-        return 2
+        raise ValueError(f"--frames must be 1 to {MAX_FRAMES} (one panel each), got {args.frames}")
     if not 10 <= args.dpi <= 600:
-        print(f"b2h-robot show: --dpi must be 10 to 600, got {args.dpi}", file=sys.stderr)
-        return 2
+        raise ValueError(f"--dpi must be 10 to 600, got {args.dpi}")
     for flag, v in (("--start-s", args.start_s), ("--end-s", args.end_s)):
         if v is not None and not math.isfinite(v):
-            print(f"b2h-robot show: {flag} must be a number of seconds, got {v}", file=sys.stderr)
-            return 2
+            raise ValueError(f"{flag} must be a number of seconds, got {v}")
     if Path(args.out).suffix.lower() not in (".png", ".jpg", ".jpeg", ".svg", ".pdf"):
-        print(f"b2h-robot show: --out {args.out}: expected a picture file (.png, .jpg, .svg, .pdf)", file=sys.stderr)
-        return 2
-    try:
-        clip = read_motion(args.clip, args.joint_map, partial=True)  # a cut-off recording: drawn up to the cut
-    except ClipFormatError as e:  # the input is not what it should be: a user's mistake, exit 2
-        print(f"b2h-robot show: {e}", file=sys.stderr)
-        return 2
+        raise ValueError(f"--out {args.out}: expected a picture file (.png, .jpg, .svg, .pdf)")
+    clip = read_motion(args.clip, args.joint_map, partial=True)  # a cut-off recording: drawn up to the cut
     warning = truncation_warning(args.clip, clip)
     if warning:
         print(warning, file=sys.stderr)
     start = 0 if args.start_s is None else max(0, int(round(args.start_s * clip.fps)))
     stop = clip.n_frames if args.end_s is None else min(clip.n_frames, int(round(args.end_s * clip.fps)) + 1)
     if start >= stop:
-        print(f"b2h-robot show: empty time range {args.start_s}..{args.end_s} s (clip is {clip.duration_s:.2f} s)",
-              file=sys.stderr)
-        return 2
+        raise ValueError(f"empty time range {args.start_s}..{args.end_s} s (clip is {clip.duration_s:.2f} s)")
     try:
         from b2h_robot.viz.stick import draw_clip, pick_frames
     except ImportError as e:  # pragma: no cover

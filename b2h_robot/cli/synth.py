@@ -107,14 +107,12 @@ def run(args: argparse.Namespace) -> int:
     check_minutes(args.minutes, "--minutes")  # all inputs are checked before the output folder is made
     pool = None
     if args.idle_arms:
-        from b2h_robot.formats.clip import ClipFormatError
         from b2h_robot.synth.idle import load_idle_pool
 
         try:
             pool = load_idle_pool(args.idle_arms, share=args.idle_share)
-        except (ClipFormatError, ValueError) as e:
-            print(f"b2h-robot synth: --idle-arms: {e}", file=sys.stderr)
-            return 2
+        except ValueError as e:  # a ClipFormatError too: b2h_robot.cli.main reports it, naming the option, exit 2
+            raise ValueError(f"--idle-arms: {e}") from e
     extra = {} if args.shape_strength is None else {"shape_strength": args.shape_strength}
     if args.lax_share is not None:
         extra["lax_share"] = args.lax_share
