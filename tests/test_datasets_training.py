@@ -122,7 +122,8 @@ def test_train_refuses_missing_or_unreadable_data_in_one_line(tmp_path, capsys):
     for extra in ([], ["--mmap"]):
         assert main(["train", "--data", str(bad), "--out", str(out), *TINY, *extra]) == 2
         err = capsys.readouterr().err.splitlines()
-        assert err[-1].startswith(f"b2h-robot train: {bad}") and "Traceback" not in err
+        assert [ln for ln in err if ln.startswith("b2h-robot train:")][0].startswith(f"b2h-robot train: {bad}")
+        assert not any(ln.startswith("Traceback") for ln in err)
     assert main(["train", "--data", str(tmp_path / "empty"), "--out", str(out), "--init", str(tmp_path / "x.pt"),
                  *TINY]) == 2  # fmt: skip
     assert "--init: no such file or folder" in capsys.readouterr().err

@@ -65,6 +65,36 @@ def test_distributed_needs_torchrun(tmp_path, monkeypatch, capsys):
     assert "torchrun" in capsys.readouterr().err
 
 
+def test_the_distributed_entry_gives_the_exit_statuses_of_b2h_robot_train(tmp_path, monkeypatch, capsys):
+    """One launch flow (b2h_robot.train.launch): a wrong option is 2 and a checkpoint that cannot be written (a full
+    disk) is 1 under torchrun too, as in ``b2h-robot train``."""
+    import torch.distributed as dist
+
+    from b2h_robot.train import distributed
+
+    env = {"RANK": "0", "WORLD_SIZE": "1", "LOCAL_RANK": "0", "MASTER_ADDR": "127.0.0.1",
+           "MASTER_PORT": str(_free_port())}
+    for k, v in env.items():
+        monkeypatch.setenv(k, v)
+    save_clip(_clip(0), tmp_path / "a.npz")
+    save_clip(_clip(1), tmp_path / "b.npz")
+    data = ["--data", str(tmp_path / "a.npz"), str(tmp_path / "b.npz")]
+    assert distributed.main([*data, "--out", str(tmp_path / "o"), *TINY, "--epochs", "0"]) == 2
+    assert "--epochs" in capsys.readouterr().err
+
+    def full_disk(*_a, **_k):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(torch, "save", full_disk)
+    try:
+        assert distributed.main([*data, "--out", str(tmp_path / "r"), *TINY, "--backend", "gloo"]) == 1
+    finally:
+        if dist.is_initialized():
+            dist.destroy_process_group()
+    err = capsys.readouterr().err
+    assert "b2h_robot.train.distributed: [Errno 28] No space left on device" in err and "last epoch written" in err
+
+
 def test_two_processes_train_identically_and_resume_at_world_size_one(tmp_path):
     data = tmp_path / "clips"
     data.mkdir()

@@ -414,7 +414,8 @@ def test_each_checkpoint_a_run_starts_from_is_read_once(corp, run16, tmp_path, c
 
 
 def test_a_checkpoint_that_cannot_be_written_is_a_failure_while_running(corp, tmp_path, capsys, monkeypatch):
-    """A full disk while training is exit 1 (a failure while running), not 2 (a user's mistake), in one line."""
+    """A full disk while training is exit 1 (a failure while running), not 2 (a user's mistake), in one line (the
+    distributed entry's: tests/test_distributed.py)."""
     import torch
 
     def full_disk(*_a, **_k):
@@ -423,3 +424,4 @@ def test_a_checkpoint_that_cannot_be_written_is_a_failure_while_running(corp, tm
     monkeypatch.setattr(torch, "save", full_disk)
     rc, _, err = _train(capsys, "--data", corp, "--out", tmp_path / "r", *TINY)
     assert rc == 1 and "b2h-robot train: [Errno 28] No space left on device" in err and "Traceback" not in err
+    assert "OUT/last.pt, if there is one, is the last epoch written" in err

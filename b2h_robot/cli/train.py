@@ -3,19 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from typing import Any
 
-from b2h_robot.common.paths import unique_paths
 from b2h_robot.train import args as train_args
-from b2h_robot.train.run_checks import (
-    CreatedFolders,
-    StartCheckpoints,
-    check_checkpoints,
-    check_options,
-    prepare_outputs,
-)
+from b2h_robot.train.run_checks import StartCheckpoints
 
 NAME = "train"
 HELP = "train the Body2Hands generator (needs the train extra)"
@@ -47,38 +39,25 @@ def run(args: argparse.Namespace) -> int:
     from b2h_robot.train import require_torch
 
     require_torch()
-    from b2h_robot.train.trainer import TrainingDiverged
+    from b2h_robot.train.launch import run_training
+    from b2h_robot.train.trainer import TrainingFailed
 
-    check_options(args)  # every option before any data is read: a wrong value costs seconds, not a training run
-    args.data = unique_paths(args.data, "--data")
-    made = CreatedFolders()
-    ok = False
-    try:
-        prepare_outputs(args, made)
-        cfg = train_args.config_from_args(args)
-        rc = _train(args, cfg, check_checkpoints(args, cfg))
-        ok = rc == 0
-        return rc
-    except TrainingDiverged as e:  # a failure while running, not a wrong input: exit 1
+    try:  # a wrong input raises ValueError / OSError: b2h_robot.cli.main reports it, exit 2
+        return run_training(args, _train)
+    except TrainingFailed as e:  # a failure while running (a diverged loss, a full disk), not a wrong input: exit 1
         print(f"b2h-robot train: {e}", file=sys.stderr)
         return 1
-    finally:
-        if not ok:
-            made.remove_if_empty()  # a failed run leaves no empty folder it made (its checkpoints stay)
 
 
 def _train(args: argparse.Namespace, cfg: Any, start: StartCheckpoints) -> int:
     if args.distributed or args.mmap:
         from b2h_robot.train.distributed import run_cli
 
-        return run_cli(args, start)
+        return run_cli(args, cfg, start)
+    from b2h_robot.train.launch import fit_and_report
     from b2h_robot.train.trainer import Trainer
 
-    try:
-        split = train_args.split_from_args(args)
-    except (FileNotFoundError, ValueError) as e:  # an unreadable or wrong-shaped clip, an empty split
-        print(f"b2h-robot train: {e}", file=sys.stderr)
-        return 2
+    split = train_args.split_from_args(args)  # an unreadable or wrong-shaped clip, an empty split: exit 2
     trainer = Trainer(cfg, split, args.out, teacher=start.teacher)
     if args.resume:
         trainer.resume(args.out / "last.pt", start.resume)
@@ -87,17 +66,5 @@ def _train(args: argparse.Namespace, cfg: Any, start: StartCheckpoints) -> int:
     del start  # the checkpoints read for the checks are not kept for the run
     n_val = 0 if trainer.val_x is None else len(trainer.val_x)
     print(f"{len(trainer.train_x)} training windows, {n_val} validation windows", file=sys.stderr)
-    try:
-        summary = trainer.fit()
-    except OSError as e:  # a checkpoint that cannot be written (a full disk, a folder gone): a failure while running
-        print(f"b2h-robot train: {e} (OUT/last.pt, if there is one, is the last epoch written)", file=sys.stderr)
-        return 1
-    print(json.dumps(summary))
-    if summary.get("best_val_l1_note"):
-        print(f"note: best_val_l1 is null: {summary['best_val_l1_note']}", file=sys.stderr)
-    if args.export is not None:
-        from b2h_robot.train.export import export_checkpoint
-
-        export_checkpoint(args.out / "best.pt", args.export)
-        print(f"exported {args.export}", file=sys.stderr)
+    fit_and_report(trainer, args)
     return 0

@@ -41,7 +41,6 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import hashlib
-import json
 import os
 import sys
 import time
@@ -299,12 +298,13 @@ def checkpoint_digest(path: str | Path) -> str:
     return state_digest(ck["generator"], ck["discriminator"], ck["g_optimizer"], ck["d_optimizer"])
 
 
-def run_cli(args: Any, start: StartCheckpoints) -> int:
-    """``b2h-robot train --distributed`` / ``--mmap`` (called by :mod:`b2h_robot.cli.train` and :func:`main`), after
-    the checks of :mod:`b2h_robot.train.run_checks`; ``start``: the checkpoints they read (each rank its own)."""
-    from b2h_robot.train.args import config_from_args, split_from_args
-
-    cfg = config_from_args(args)
+def run_cli(args: Any, cfg: Any, start: StartCheckpoints) -> int:
+    """``b2h-robot train --distributed`` / ``--mmap``: the ``launch`` of :func:`b2h_robot.train.launch.run_training`
+    (from :mod:`b2h_robot.cli.train` and :func:`main`), after its checks; ``cfg``: the run's configuration, built
+    once; ``start``: the checkpoints the checks read (each rank its own).  A wrong path or an unreadable file raises
+    (exit 2; torchrun then stops the other ranks)."""
+    from b2h_robot.train.args import split_from_args
+    from b2h_robot.train.launch import fit_and_report
     distributed = bool(getattr(args, "distributed", False))
     if distributed:
         init_process_group(getattr(args, "backend", None))
@@ -318,20 +318,16 @@ def run_cli(args: Any, start: StartCheckpoints) -> int:
             print(f"--mmap: canonical 6D windows cached in {cache} (converted once)", file=sys.stderr)
         elif distributed:
             dist.barrier()  # rank 0 builds the cache first
-        try:  # a wrong path or an unreadable file: one line and exit 2 (torchrun then stops the other ranks)
-            datasets = detect_datasets(args.data)
-            if datasets is not None and any(d.info.key != "body2hands" for d in datasets):
-                corpus = DatasetMmap.open_datasets(
-                    datasets, cache_dir=cache, fps=args.fps, test_speakers=args.test_speakers,
-                    val_speakers=getattr(args, "val_speakers", None) or None, val_fraction=args.val_fraction,
-                    seed=args.seed, build_cache=main_rank, arm_input=cfg.arm_input)
-            else:
-                corpus = Body2HandsMmap.open(args.data, val_fraction=args.val_fraction, test_groups=args.test_speakers,
-                                             seed=args.seed, cache_dir=cache, build_cache=main_rank,
-                                             arm_input=cfg.arm_input)
-        except (FileNotFoundError, ValueError) as e:
-            print(f"b2h-robot train: {e}", file=sys.stderr)
-            return 2
+        datasets = detect_datasets(args.data)
+        if datasets is not None and any(d.info.key != "body2hands" for d in datasets):
+            corpus = DatasetMmap.open_datasets(
+                datasets, cache_dir=cache, fps=args.fps, test_speakers=args.test_speakers,
+                val_speakers=getattr(args, "val_speakers", None) or None, val_fraction=args.val_fraction,
+                seed=args.seed, build_cache=main_rank, arm_input=cfg.arm_input)
+        else:
+            corpus = Body2HandsMmap.open(args.data, val_fraction=args.val_fraction, test_groups=args.test_speakers,
+                                         seed=args.seed, cache_dir=cache, build_cache=main_rank,
+                                         arm_input=cfg.arm_input)
         if distributed and main_rank:
             dist.barrier()
         print(corpus.summary(), file=sys.stderr)
@@ -347,14 +343,7 @@ def run_cli(args: Any, start: StartCheckpoints) -> int:
     print(f"{len(trainer.train_x)} training windows, {n_val} validation windows"
           + (f", rank {trainer.rank} of {trainer.world_size} ({trainer.backend})" if distributed else ""),
           file=sys.stderr)
-    summary = trainer.fit()
-    if main_rank:
-        print(json.dumps(summary))
-        if args.export is not None:
-            from b2h_robot.train.export import export_checkpoint
-
-            export_checkpoint(Path(args.out) / "best.pt", args.export)
-            print(f"exported {args.export}", file=sys.stderr)
+    fit_and_report(trainer, args, main_rank=main_rank)
     if distributed:
         dist.barrier()
         dist.destroy_process_group()
@@ -362,18 +351,14 @@ def run_cli(args: Any, start: StartCheckpoints) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``torchrun ... -m b2h_robot.train.distributed ARGS``: ``b2h-robot train --distributed ARGS``."""
+    """``torchrun ... -m b2h_robot.train.distributed ARGS``: ``b2h-robot train --distributed ARGS``, the same flow
+    (:func:`b2h_robot.train.launch.run_training`) and exit statuses: 2 for a wrong input, 1 for a failure while
+    running, 130 interrupted."""
     import argparse
 
-    from b2h_robot.common.paths import unique_paths
-    from b2h_robot.train.args import add_arguments, config_from_args
-    from b2h_robot.train.run_checks import (
-        CreatedFolders,
-        check_checkpoints,
-        check_options,
-        prepare_outputs,
-    )
-    from b2h_robot.train.trainer import TrainingDiverged
+    from b2h_robot.train.args import add_arguments
+    from b2h_robot.train.launch import run_training
+    from b2h_robot.train.trainer import TrainingFailed
 
     parser = argparse.ArgumentParser(prog="python -m b2h_robot.train.distributed",
                                      description="b2h-robot train --distributed (under torchrun)")
@@ -383,31 +368,17 @@ def main(argv: list[str] | None = None) -> int:
         argv.append("--distributed")
     args = parser.parse_args(argv)
     prog = parser.prog
-    try:  # the checks of b2h-robot train, in its order, before any data is read
-        check_options(args)
-        args.data = unique_paths(args.data, "--data")
-    except ValueError as e:
-        print(f"{prog}: {e}", file=sys.stderr)
-        return 2
-    made = CreatedFolders()
-    ok = False
     try:
-        prepare_outputs(args, made)
-        rc = run_cli(args, check_checkpoints(args, config_from_args(args)))
-        ok = rc == 0
-        return rc
+        return run_training(args, run_cli)
     except (ValueError, OSError) as e:
         print(f"{prog}: {e}", file=sys.stderr)
         return 2
-    except TrainingDiverged as e:  # a failure while running: exit 1
+    except TrainingFailed as e:
         print(f"{prog}: {e}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
-    finally:
-        if not ok:
-            made.remove_if_empty()
 
 
 if __name__ == "__main__":

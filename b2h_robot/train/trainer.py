@@ -47,7 +47,12 @@ CHECKPOINT_FORMAT = "b2h-train-checkpoint-v1"
 OOD_MAX_WINDOWS = 20000  # the OOD statistics use at most this many windows of each split (seeded subset)
 
 
-class TrainingDiverged(FloatingPointError):
+class TrainingFailed(Exception):
+    """A training run that failed while running, not because of its input (a loss that diverged, a checkpoint that
+    cannot be written): ``b2h-robot train`` and the distributed entry report it in one line with exit status 1."""
+
+
+class TrainingDiverged(TrainingFailed):
     """A training or validation loss that is not finite (NaN or infinite): the run stops there, without writing the
     epoch's checkpoints, so ``last.pt`` stays the last finite epoch.  Not a user-input error: the command reports it
     as a failure while running (exit status 1)."""
