@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -111,6 +112,64 @@ def test_bad_files_and_values_are_one_line_and_exit_2(tmp_path, capsys, monkeypa
     monkeypatch.setenv(TRACEBACK_ENV, "1")  # for a bug report: the traceback back
     with pytest.raises(Exception, match="INVALID_PROTOBUF"):
         main(["info", "--model", str(garbage)])
+
+
+@pytest.mark.parametrize("blank", ["", "  "])
+def test_an_output_path_that_names_nothing_is_refused_naming_the_option(tmp_path, monkeypatch, capsys, blank):
+    """An empty or blank output path would write into the current folder: every command refuses it, exit 2."""
+    clip = str(_clip(tmp_path))
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    monkeypatch.chdir(cwd)
+    source = ["--source", f"replay:{clip}?speed=0", "--duration", "1", "--log-level", "error"]
+    checked_when_run = [  # b2h_robot.common.paths.check_named_path: "b2h-robot X: OPTION 'TEXT': no ... named"
+        (["synth", "--minutes", "0.05", "--quiet", "--out", blank], "--out", "folder"),
+        (["demo", "--seconds", "1", "--no-sim", "--out", blank], "--out", "folder"),
+        (["show", clip, "--out", blank], "--out", "file"),
+        (["convert", clip, "--out", blank], "--out", "file or folder"),
+        (["run", *source, "--metrics-out", blank], "--metrics-out", "file"),
+        (["run", *source, "--profile", blank], "--profile", "file"),
+        (["hw", "calibrate", "--port", "/dev/ttyNOPE", "--hand", "leap_right", "--out", blank], "--out", "file"),
+    ]
+    for argv, option, kind in checked_when_run:
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert err.startswith(f"b2h-robot {argv[0]}: {option} {blank!r}: no {kind} named (it would write into the "
+                              f"current folder); give the output {kind}"), (argv, err)
+    parsed_as_paths = [  # b2h_robot.common.paths.named_path_arg: argparse names the option
+        (["train", "--data", clip, "--out", blank], "--out", "folder"),
+        (["train", "--data", clip, "--out", str(tmp_path / "run"), "--export", blank], "--export", "file"),
+        (["eval", "--data", clip, "--plot", blank], "--plot", "file"),
+        (["export", str(tmp_path / "a.pt"), "--out", blank], "--out", "file"),
+        (["import-official", "a.pth", "--preprocess", "b.npz", "--out", blank], "--out", "file"),
+        (["bench", "--variants-dir", blank], "--variants-dir", "folder"),
+    ]
+    for argv, option, kind in parsed_as_paths:
+        with pytest.raises(SystemExit) as e:
+            main(argv)
+        assert e.value.code == 2, argv
+        err = capsys.readouterr().err
+        assert f"b2h-robot {argv[0]}: error: argument {option}: {blank!r}: no {kind} named" in err, (argv, err)
+    assert list(cwd.iterdir()) == [] and not (tmp_path / "run").exists()
+
+
+def test_the_output_path_checks_refuse_a_path_that_names_nothing(tmp_path):
+    import argparse
+
+    from b2h_robot.common.paths import check_named_path, named_path_arg, output_folder
+
+    for blank in ("", " ", "\t"):
+        shown = re.escape(repr(blank))
+        with pytest.raises(ValueError, match=rf"^--out {shown}: no folder named .*folder \(default: d\)$"):
+            check_named_path(blank, "--out", "folder", default="d")
+        with pytest.raises(ValueError, match=rf"^record:x {shown}: no file named"):
+            check_output_path(blank, "record:x")
+        with pytest.raises(ValueError, match=rf"^--out {shown}: no folder named"), output_folder(blank):
+            pass
+        with pytest.raises(argparse.ArgumentTypeError, match=rf"^{shown}: no file named"):
+            named_path_arg("file")(blank)
+    check_named_path(" a ", "--out")  # a name with blanks around it is a name
+    assert named_path_arg("folder")(str(tmp_path / "x")) == tmp_path / "x" and not (tmp_path / "x").exists()
 
 
 def test_show_convert_demo_and_synth_refusals_are_raised_and_reported_by_main(tmp_path, capsys, monkeypatch):

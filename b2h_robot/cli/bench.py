@@ -10,6 +10,8 @@ import sys
 import time
 from pathlib import Path
 
+from b2h_robot.common.paths import named_path_arg
+
 NAME = "bench"
 HELP = "benchmark the generator: one 64-frame window on one thread (onnxruntime vs PyTorch eager)"
 DESCRIPTION = """Latency of one window (batch 1) on one thread: p50/p99/mean over --runs runs after --warmup
@@ -31,7 +33,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--warmup", type=int, default=50)
     p.add_argument("--no-torch", action="store_true", help="skip the PyTorch eager comparison")
     p.add_argument("--variants", action="store_true", help="also time fp16-weight and int8 copies (needs onnx)")
-    p.add_argument("--variants-dir", type=Path, default=None, help="where to keep the variant files")
+    p.add_argument("--variants-dir", type=named_path_arg("folder"), default=None,
+                   help="where to keep the variant files")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 

@@ -70,6 +70,7 @@ def _expand(inputs: list[str]) -> list[Path]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from b2h_robot.common.paths import check_named_path
     from b2h_robot.formats.clip import ClipFormatError, fps_problem, save_clip
     from b2h_robot.formats.joint_maps import get_joint_map
     from b2h_robot.formats.reader import read_motion
@@ -78,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
 
     # a wrong value, a joint map or dataset root that cannot be read (a ClipFormatError), an --out that does not fit
     # the inputs: a ValueError, which b2h_robot.cli.main reports in one line, exit 2
+    check_named_path(args.out, "--out", "file or folder")  # "" would write into the current folder
     fps_wrong = None if args.fps is None else fps_problem(args.fps)
     if fps_wrong is not None:
         raise ValueError(f"--fps {fps_wrong}")

@@ -130,15 +130,13 @@ def _is_demo_output(out) -> bool:
 def out_folder_problem(out_arg: str) -> str | None:
     """Why ``--out`` cannot take the demo's files (checked before the run), or None.
 
-    Refused: an empty path (it would be the current folder), a demo output path that is a folder or not a
-    regular file, and a folder that holds files but is not a previous demo's output (its files would be
-    overwritten).  A previous demo's --out (``scripts/demo.sh`` writes demo_out/ again and again) is reused.
+    Refused (an empty path is refused before, by :func:`~b2h_robot.common.paths.check_named_path`): a demo output
+    path that is a folder or not a regular file, and a folder that holds files but is not a previous demo's output
+    (its files would be overwritten).  A previous demo's --out (``scripts/demo.sh`` writes demo_out/ again and
+    again) is reused.
     """
     from pathlib import Path
 
-    if not out_arg.strip():
-        return f"--out {out_arg!r}: no folder named (it would write into the current folder); give the output " \
-               "folder (default: demo_out)"
     out = Path(out_arg)
     if not out.is_dir():
         return None  # a new folder (output_folder refuses a file)
@@ -168,7 +166,7 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from b2h_robot.cli.run import write_metrics
-    from b2h_robot.common.paths import output_folder
+    from b2h_robot.common.paths import check_named_path, output_folder
     from b2h_robot.formats.clip import save_clip
     from b2h_robot.node.build import load_generator
     from b2h_robot.node.config import load_config
@@ -187,6 +185,7 @@ def run(args: argparse.Namespace) -> int:
     lo, hi = RATE_RANGE_HZ
     if not lo <= args.rate <= hi:  # the bounds of [node] rate_hz (b2h-robot run)
         raise ValueError(f"--rate must be a number of Hz in [{lo:g}, {hi:g}], got {args.rate}")
+    check_named_path(args.out, "--out", "folder", default="demo_out")  # "" would be the current folder
     problem = out_folder_problem(args.out)
     if problem is not None:
         raise ValueError(problem)

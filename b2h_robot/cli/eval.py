@@ -7,6 +7,8 @@ import json
 import sys
 from pathlib import Path
 
+from b2h_robot.common.paths import named_path_arg
+
 NAME = "eval"
 HELP = "score a generator against the median, nearest-neighbour and still-hand baselines (mm, Procrustes-aligned)"
 DESCRIPTION = """Mean Euclidean error over the 42 hand keypoints after per-hand Procrustes alignment, in mm
@@ -47,7 +49,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="training clips for the nearest-neighbour baseline (omit to skip it)")
     p.add_argument("--nn-segment", type=int, default=32, help="nearest-neighbour sub-segment length, frames (32)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
-    p.add_argument("--plot", type=Path, default=None, metavar="PNG", help="write an error-over-time plot")
+    p.add_argument("--plot", type=named_path_arg("file"), default=None, metavar="PNG",
+                   help="write an error-over-time plot")
     p.add_argument("--label", default=None, help="a name for this evaluation (kept in the JSON)")
     p.add_argument("--threads", type=int, default=1,
                    help="onnxruntime intra-op threads, at most the CPU count (default 1)")

@@ -7,6 +7,8 @@ import json
 import sys
 from pathlib import Path
 
+from b2h_robot.common.paths import named_path_arg
+
 NAME = "export"
 HELP = "export a training checkpoint to ONNX (standardisation and metadata inside)"
 DESCRIPTION = """Export OUT/best.pt (or any Trainer checkpoint) to ONNX for the onnxruntime runtime.
@@ -32,7 +34,7 @@ examples:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("checkpoint", type=Path, help="training checkpoint (.pt), or the ONNX file with --scores-only")
-    p.add_argument("--out", type=Path, help="ONNX file to write")
+    p.add_argument("--out", type=named_path_arg("file"), help="ONNX file to write")
     p.add_argument("--scores", type=Path, action="append", default=[], metavar="JSON",
                    help="eval JSON to embed (repeatable; each file's 'label' key or file stem names it)")
     p.add_argument("--scores-only", action="store_true", help="only update the b2h.eval metadata of an ONNX file")

@@ -342,7 +342,7 @@ def _calibration_out(args, profile) -> Path:
     """Where the calibration goes, checked now: a path that cannot be written would lose the recorded range."""
     from b2h_robot.common.paths import check_output_path
 
-    if args.out:
+    if args.out is not None:  # an empty --out is refused, not taken for the default
         return check_output_path(args.out, "--out")
     return check_output_path(calibration_path(profile), f"the calibration file beside {profile.name}'s profile "
                                                         "(give --out FILE)")  # fmt: skip

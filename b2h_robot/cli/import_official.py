@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from b2h_robot.common.paths import named_path_arg
+
 NAME = "import-official"
 HELP = "convert the official Body2Hands checkpoint (.pth + preprocess .npz) to ONNX"
 DESCRIPTION = """Convert ours_wb_arm2wh_checkpoint.pth and its ours_wb_arm2wh_preprocess_core.npz
@@ -29,7 +31,7 @@ example:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("checkpoint", type=Path, help="the official .pth checkpoint")
     p.add_argument("--preprocess", type=Path, required=True, help="the *_preprocess_core.npz statistics")
-    p.add_argument("--out", type=Path, required=True, help="ONNX file to write")
+    p.add_argument("--out", type=named_path_arg("file"), required=True, help="ONNX file to write")
     p.add_argument("--fps", type=float, default=30.0,
                    help="frame rate the model was trained at, 1 to 1000 (default 30, the Body2Hands release's)")
 

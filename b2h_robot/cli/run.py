@@ -131,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
 
     try:  # refused before the run, not after it (the metrics and the profile would be lost)
         for flag, path in (("--metrics-out", args.metrics_out), ("--profile", args.profile)):
-            if path:
+            if path is not None:  # an empty path is refused (check_named_path), not taken for no file
                 check_output_path(path, flag)
     except ValueError as e:
         print(f"b2h-robot run: {e}", file=sys.stderr)

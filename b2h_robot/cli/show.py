@@ -34,6 +34,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from b2h_robot.common.paths import check_named_path
     from b2h_robot.formats.reader import read_motion
     from b2h_robot.formats.ros2_bag import truncation_warning
 
@@ -46,6 +47,7 @@ def run(args: argparse.Namespace) -> int:
     for flag, v in (("--start-s", args.start_s), ("--end-s", args.end_s)):
         if v is not None and not math.isfinite(v):
             raise ValueError(f"{flag} must be a number of seconds, got {v}")
+    check_named_path(args.out, "--out")
     if Path(args.out).suffix.lower() not in (".png", ".jpg", ".jpeg", ".svg", ".pdf"):
         raise ValueError(f"--out {args.out}: expected a picture file (.png, .jpg, .svg, .pdf)")
     clip = read_motion(args.clip, args.joint_map, partial=True)  # a cut-off recording: drawn up to the cut

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from b2h_robot.common.paths import output_folder
+from b2h_robot.common.paths import check_named_path, output_folder
 
 NAME = "synth"
 HELP = "generate the procedural gesture corpus (arms + hands, 30 fps clips) that trains the shipped model"
@@ -105,6 +105,7 @@ def run(args: argparse.Namespace) -> int:
     from b2h_robot.synth.generator import check_minutes
 
     check_minutes(args.minutes, "--minutes")  # all inputs are checked before the output folder is made
+    check_named_path(args.out, "--out", "folder")  # "" would write the corpus into the current folder
     pool = None
     if args.idle_arms:
         from b2h_robot.synth.idle import load_idle_pool

@@ -1,18 +1,21 @@
 """Output paths checked before the work that fills them: a recording, a metrics file or a calibration that cannot
-be written is refused when the node starts, not lost when it stops; output folders that a failed run leaves
-as it found them (the folders it made are removed again while they are empty); and input paths that name the same
+be written is refused when the node starts, not lost when it stops; output paths that name nothing (empty or
+only blanks, which would write into the current folder) refused, naming the option; output folders that a failed run
+leaves as it found them (the folders it made are removed again while they are empty); and input paths that name the same
 data twice, read once."""
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import TypeVar
 
-__all__ = ["CreatedFolders", "check_output_path", "drop_repeated_paths", "note_repeated_paths", "output_folder"]
+__all__ = ["CreatedFolders", "check_named_path", "check_output_path", "drop_repeated_paths", "named_path_arg",
+           "note_repeated_paths", "output_folder"]
 
 P = TypeVar("P", str, Path)
 
@@ -64,9 +67,43 @@ def unique_paths(paths: Sequence[P], what: str) -> list[P]:
     return kept
 
 
+def _unnamed_path_problem(text: str, kind: str, default: str | None = None) -> str | None:
+    """Why the output path ``text`` names no ``kind`` (``file``, ``folder``): it is empty or only blanks, and would
+    write into the current folder; None when it names one."""
+    if text.strip():
+        return None
+    given = f" (default: {default})" if default else ""
+    return f"{text!r}: no {kind} named (it would write into the current folder); give the output {kind}{given}"
+
+
+def check_named_path(path: str | Path, what: str, kind: str = "file", default: str | None = None) -> None:
+    """Refuse, with a ValueError naming the option ``what`` (``--out``), an output path that is empty or only
+    blanks; ``kind`` (``file``, ``folder``) and ``default`` (the option's default, if it has one) complete the
+    message.  (A :class:`Path` made from ``""`` is ``"."`` already: an option typed ``Path`` uses
+    :func:`named_path_arg`.)"""
+    problem = _unnamed_path_problem(str(path), kind, default)
+    if problem is not None:
+        raise ValueError(f"{what} {problem}")
+
+
+def named_path_arg(kind: str = "file") -> Callable[[str], Path]:
+    """The argparse ``type`` of an output option whose value is a :class:`Path`: the check of
+    :func:`check_named_path` on the text as given (argparse names the option in its error, exit 2)."""
+
+    def named_path(text: str) -> Path:
+        problem = _unnamed_path_problem(text, kind)
+        if problem is not None:
+            raise argparse.ArgumentTypeError(problem)
+        return Path(text)
+
+    return named_path
+
+
 def check_output_path(path: str | Path, what: str) -> Path:
     """``path`` as a :class:`Path` once it can be written: not a folder, its folder exists (created if need be)
-    and a file can be made in it.  ``what`` names the option in the message (``record:out.npz``, ``--metrics-out``)."""
+    and a file can be made in it.  ``what`` names the option in the message (``record:out.npz``, ``--metrics-out``);
+    an empty or blank path is refused (:func:`check_named_path`)."""
+    check_named_path(path, what)
     p = Path(path)
     if p.is_dir():
         raise ValueError(f"{what}: {p} is a folder; expected a file path")
@@ -134,7 +171,9 @@ class CreatedFolders:
 def output_folder(path: str | Path, what: str = "--out") -> Iterator[Path]:
     """The folder ``path``, created (with its missing parents) if need be; refused, naming ``what``, when it is a
     file, lies under a file or cannot be made.  When the body fails, the folders made here that are still empty
-    (the body's own empty subfolders too) are removed again: a failed run leaves no empty folder behind."""
+    (the body's own empty subfolders too) are removed again: a failed run leaves no empty folder behind.  An empty or
+    blank path is refused (:func:`check_named_path`)."""
+    check_named_path(path, what, "folder")
     p = Path(path)
     made = CreatedFolders()
     made.mkdir(p, what, p)

@@ -11,13 +11,16 @@ import math
 import sys
 from pathlib import Path
 
+from b2h_robot.common.paths import named_path_arg
+
 __all__ = ["add_arguments", "argument_conflict", "split_from_args", "config_from_args"]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--data", nargs="+", required=True, metavar="PATH",
                    help="clip files, folders, or dataset roots (BEAT2, ZeroEGGS, GENEA, AMASS, Body2Hands)")
-    p.add_argument("--out", required=True, type=Path, help="output folder for checkpoints and the log")
+    p.add_argument("--out", required=True, type=named_path_arg("folder"),
+                   help="output folder for checkpoints and the log")
     p.add_argument("--epochs", type=int, default=30)
     p.add_argument("--batch-size", type=int, default=128)
     p.add_argument("--lr", type=float, default=1e-4)
@@ -83,7 +86,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--init", type=Path, default=None, metavar="CKPT",
                    help="a new run starting from CKPT's generator/discriminator weights (fine-tuning); "
                         "standardisation from this run's training split, fresh optimisers")
-    p.add_argument("--export", type=Path, default=None, metavar="ONNX", help="export OUT/best.pt to this ONNX file")
+    p.add_argument("--export", type=named_path_arg("file"), default=None, metavar="ONNX",
+                   help="export OUT/best.pt to this ONNX file")
     p.add_argument("--distributed", action="store_true",
                    help="DistributedDataParallel under torchrun (gloo on CPU, NCCL on GPUs); see docs/training.md")
     p.add_argument("--backend", choices=("gloo", "nccl"), default=None, help="with --distributed (default: by device)")
