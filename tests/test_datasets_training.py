@@ -31,7 +31,7 @@ def test_beat2_run_records_split_and_licences_from_run_folder_to_onnx_info_and_e
     assert "data: beat2 (train 4, val 4, test 3 takes; 0 skipped; split: official:" in err
     notice = "licence: this model was trained on non-commercial data (beat2 (CC BY-NC 4.0)); it may be used for " \
              "non-commercial purposes only"
-    assert notice in err  # the export says so in one line
+    assert err.count(notice) == 1 and f"{model}: {notice}" in err  # the export says so once, naming the file
 
     rec = json.loads((out / "split.json").read_text())["datasets"][0]
     assert rec["dataset"] == "beat2" and rec["non_commercial"] is True

@@ -45,7 +45,8 @@ def export_onnx(
     """Write ``model`` (network input ``(B, T, in_dim)`` -> raw 6D hands) as ONNX with b2h metadata.
 
     ``representation``: the arm input the model was trained on (:mod:`b2h_robot.skeleton.arm_input`);
-    ``in_dim`` must be its channel count.
+    ``in_dim`` must be its channel count.  A model whose ``training_data`` holds a non-commercial dataset gets its
+    notice printed on stderr, once, naming the file.
 
     ``model`` is usually a :class:`StandardisedGenerator`; the official-checkpoint converter passes
     its own wrapper with the skeleton mapping in the graph.  The batch axis is dynamic, the window
@@ -101,6 +102,11 @@ def export_onnx(
     onnx.checker.check_model(proto)
     out.parent.mkdir(parents=True, exist_ok=True)
     onnx.save(proto, str(out))
+    from b2h_robot.formats.datasets import non_commercial_notice
+
+    notice = non_commercial_notice(training_data)  # once per file written, by export, train --export, import-official
+    if notice:
+        print(f"{out}: {notice}", file=sys.stderr)
     return out
 
 
@@ -156,11 +162,6 @@ def export_checkpoint(ckpt: str | Path, out: str | Path, eval_scores: dict[str, 
         representation=cfg.arm_input,
         ood=ck.get("ood"),
     )
-    from b2h_robot.formats.datasets import non_commercial_notice
-
-    notice = non_commercial_notice(training_data)
-    if notice:
-        print(f"{path}: {notice}", file=sys.stderr)
     return path
 
 

@@ -24,7 +24,6 @@ built with exactly the official key layout and shapes, not on the released weigh
 from __future__ import annotations
 
 import contextlib
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -230,10 +229,7 @@ def import_official(ckpt: str | Path, preprocess: str | Path, out: str | Path, *
     """Convert the official checkpoint + statistics to ONNX at ``out``.
 
     The model's ``b2h.training_data`` records the Body2Hands release (CC BY-NC 4.0, non-commercial) as its training
-    data, so that ``info``/``eval`` print its licence; the non-commercial notice is printed once here, as ``export``
-    does."""
-    from b2h_robot.formats.datasets import non_commercial_notice
-
+    data, so that ``info``/``eval`` print its licence; :func:`export_onnx` prints the non-commercial notice once."""
     fps = check_fps(fps)
     model = build_official_model(ckpt, preprocess)
     cfg = model.generator.config
@@ -255,7 +251,4 @@ def import_official(ckpt: str | Path, preprocess: str | Path, out: str | Path, *
         training_data=training_data,
         config=cfg.to_dict() | {"adapter": "OfficialAdapter"},
     )
-    notice = non_commercial_notice(training_data)
-    if notice:
-        print(f"{path}: {notice}", file=sys.stderr)
     return path
