@@ -123,9 +123,10 @@ def test_train_on_a_release_of_empty_npy_files_names_the_file_in_one_line(tmp_pa
     _spoil(root / "conan" / "train", "empty")
     extra = ["--mmap"] if mmap else []
     assert main(["train", *extra, "--data", str(root), "--out", str(tmp_path / "run"), *TINY]) == 2
-    last = capsys.readouterr().err.strip().splitlines()[-1]
+    *_, last, hint = capsys.readouterr().err.strip().splitlines()  # cli.main's one message and its hint line
     assert last == (f"b2h-robot train: {root}: no usable Body2Hands take (1 skipped; first: "
                     f"{root / 'conan' / 'train' / 'full_bodies2.npy'}: an empty file, not an .npy array file)")
+    assert hint.strip() == "(B2H_TRACEBACK=1 shows the traceback)"
 
 
 # -------------------------------------------------------------------------------------------- AMASS

@@ -172,7 +172,12 @@ def body2hands_dirs(p: Path) -> list[Path]:
     bad takes.  When no take is usable all of them are returned, so that reading them names the file
     (the dataset scan, :func:`b2h_robot.formats.datasets.body2hands.scan`, refuses such a root up front).
     """
-    good, bad = body2hands_takes(p)
+    return listed_takes(p, *body2hands_takes(p))
+
+
+def listed_takes(p: Path, good: list[Path], bad: list[tuple[Path, str]]) -> list[Path]:
+    """:func:`body2hands_dirs` from a scan already made (:func:`body2hands_takes` of ``p``): the usable takes, the
+    bad ones named once on stderr; every candidate when none is usable."""
     if not good:
         return body2hands_candidates(p)
     for f, why in bad:  # named where the takes are read (train, eval), once however often they are listed

@@ -32,7 +32,7 @@ from b2h_robot.evaluate.dataset import (
     hands_to_6d,
     split_clips,
 )
-from b2h_robot.formats.body2hands import arms_from_b2h, body2hands_dirs, body2hands_takes, hands_from_b2h
+from b2h_robot.formats.body2hands import arms_from_b2h, body2hands_takes, hands_from_b2h, listed_takes
 from b2h_robot.formats.clip import ClipFormatError
 from b2h_robot.formats.datasets import mmap_needs_a_root
 from b2h_robot.skeleton import arm_input as arm_input_mod
@@ -193,10 +193,11 @@ class Body2HandsMmap:
             p = Path(raw)
             if not p.exists():
                 raise FileNotFoundError(f"{p}: no such file or folder")
-            found, bad = body2hands_takes(p if p.is_dir() else p.parent)
+            root = p if p.is_dir() else p.parent
+            found, bad = body2hands_takes(root)  # one scan of the takes' headers
             if not found and not bad:  # no Body2Hands layout at all: a folder of clips, or a clip
                 raise ClipFormatError(mmap_needs_a_root(p))
-            folders += body2hands_dirs(p if p.is_dir() else p.parent)
+            folders += listed_takes(root, found, bad)
             skipped += [(str(f), why) for f, why in bad] if found else []
         speakers = []
         for d in folders:
