@@ -204,6 +204,45 @@ def test_show_convert_demo_and_synth_refusals_are_raised_and_reported_by_main(tm
     assert not (tmp_path / "d").exists() and not (tmp_path / "c").exists() and not Path(npz).exists()
 
 
+def test_run_eval_and_info_refusals_are_raised_and_reported_by_main(tmp_path, capsys, monkeypatch):
+    """run (its config and sinks, --metrics-out, a port refused when the node opens it), eval and info raise their
+    refusals; b2h_robot.cli.main prints each once, the same words as before, with its hint line, exit 2."""
+    import socket
+
+    clip = str(_clip(tmp_path))
+    (tmp_path / "folder.json").mkdir()
+    taken = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    taken.bind(("127.0.0.1", 0))  # held for the test: the node's bind fails when it opens its source, in node.run
+    port = taken.getsockname()[1]
+    quiet = ["--sink", f"record:{tmp_path / 'rec.npz'}", "--duration", "1", "--log-level", "error"]
+    calls = [
+        (["run", "--source", f"replay:{clip}?speed=0&speed=1", *quiet], "replay:", "parameter 'speed' given twice"),
+        (["run", "--source", f"replay:{clip}?speed=0", "--metrics-out", str(tmp_path / "folder.json"), *quiet],
+         f"--metrics-out: {tmp_path / 'folder.json'} is a folder", None),
+        (["run", "--source", f"udp://127.0.0.1:{port}?profile=nao", *quiet], f"cannot bind UDP 127.0.0.1:{port}",
+         None),
+        (["eval", "--data", clip, "--lookahead", "off", "--threads", "0"], "--threads must be >= 1", None),
+        (["eval", "--model", str(tmp_path / "nope.onnx"), "--data", clip], f"generator model {tmp_path / 'nope.onnx'} "
+         "not found", None),
+        (["info", "--model", str(tmp_path / "nope.onnx")], f"--model {tmp_path / 'nope.onnx'}: no such file", None),
+    ]  # fmt: skip
+    hint = f"  ({TRACEBACK_ENV}=1 shows the traceback)"
+    try:
+        for argv, words, more in calls:
+            assert main(argv) == 2, argv
+            err = capsys.readouterr().err.splitlines()
+            assert err[-2].startswith(f"b2h-robot {argv[0]}: {words}") and err[-1] == hint, (argv, err)
+            assert more is None or more in err[-2], (argv, err)
+            assert sum(line.startswith("b2h-robot ") for line in err) == 1 and err.count(hint) == 1, err  # once
+        monkeypatch.setenv(TRACEBACK_ENV, "1")
+        for argv, words, _ in calls:  # raised, not printed: with the traceback asked for, the error itself comes out
+            with pytest.raises((ValueError, OSError)) as e:
+                main(argv)
+            assert str(e.value).startswith(words), (argv, str(e.value))
+    finally:
+        taken.close()
+
+
 def test_a_user_error_ends_with_the_traceback_hint_the_docs_explain(capsys):
     from pathlib import Path
 

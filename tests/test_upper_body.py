@@ -255,6 +255,7 @@ def test_readme_live_command_without_a_display_ends_in_one_clear_line():
         env=env, capture_output=True, text=True, timeout=120, cwd=ROOT,
     )  # fmt: skip
     assert r.returncode == 2
-    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
-    assert "needs a display" in lines[0] and "render=" in lines[0]
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]  # the refusal, from b2h_robot.cli.main, and its hint
+    assert len(lines) == 2 and lines[1] == "  (B2H_TRACEBACK=1 shows the traceback)", r.stderr
+    assert "Traceback" not in r.stderr, r.stderr
+    assert lines[0].startswith("b2h-robot run: ") and "needs a display" in lines[0] and "render=" in lines[0]

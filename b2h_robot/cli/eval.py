@@ -77,18 +77,16 @@ def run(args: argparse.Namespace) -> int:
     from b2h_robot.model.ood import EASED_THRESHOLD
     from b2h_robot.node.stream import StreamConfig
 
-    try:
-        if not 1 <= args.threads <= max_threads():
-            raise ValueError(f"--threads must be >= 1 and at most this machine's CPU count ({max_threads()}), "
-                             f"got {args.threads}")  # fmt: skip
-        if args.nn_segment < 1:
-            raise ValueError(f"--nn-segment must be a number of frames >= 1, got {args.nn_segment}")
-        if args.plot is not None:  # refused before the evaluation, not after it
-            check_output_path(args.plot, "--plot")
-        gen = HandGenerator(args.model, intra_op_threads=args.threads)
-    except (FileNotFoundError, ValueError) as e:
-        print(f"b2h-robot eval: {e}", file=sys.stderr)
-        return 2
+    # a wrong value, an output that cannot be written, a model or data that is not there or not what it should be: a
+    # ValueError or an OSError, which b2h_robot.cli.main reports in one line, exit 2
+    if not 1 <= args.threads <= max_threads():
+        raise ValueError(f"--threads must be >= 1 and at most this machine's CPU count ({max_threads()}), "
+                         f"got {args.threads}")  # fmt: skip
+    if args.nn_segment < 1:
+        raise ValueError(f"--nn-segment must be a number of frames >= 1, got {args.nn_segment}")
+    if args.plot is not None:  # refused before the evaluation, not after it
+        check_output_path(args.plot, "--plot")
+    gen = HandGenerator(args.model, intra_op_threads=args.threads)
     licences = licence_lines(gen.metadata.get(md.KEY_TRAINING_DATA, {}))
     for line in licences:
         print(f"model {gen.path}: licence of its training data: {line}", file=sys.stderr)

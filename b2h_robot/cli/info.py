@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 
 NAME = "info"
 HELP = "list the hand profiles, MuJoCo models, node configs and generator models this installation ships"
@@ -71,11 +70,7 @@ def collect(check: bool = False, extra_models: list | tuple = ()) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        info = collect(check=args.check, extra_models=args.model)
-    except FileNotFoundError as e:
-        print(f"b2h-robot info: {e}", file=sys.stderr)
-        return 2
+    info = collect(check=args.check, extra_models=args.model)  # a model not there or not one: main's one line, exit 2
     if args.json:
         print(json.dumps(info, indent=2))
         return 0

@@ -109,19 +109,16 @@ def run(args: argparse.Namespace) -> int:
     import signal
     import sys
 
-    from b2h_robot.common.uri import UriError
-    from b2h_robot.common.validate import ConfigError
     from b2h_robot.node.build import build_node
     from b2h_robot.node.config import load_config
     from b2h_robot.node.log import log_event, setup_logging
 
-    try:
-        cfg = _apply_overrides(load_config(args.config), args)
-        setup_logging(cfg.log_level, cfg.log_format)
-        node = build_node(cfg)
-    except (ConfigError, UriError, ValueError, FileNotFoundError, OSError) as e:
-        print(f"b2h-robot run: {e}", file=sys.stderr)
-        return 2
+    # a config, source or sink that is wrong, a file that is not there, an output path that cannot be written, a port
+    # that cannot be bound: a ValueError (ConfigError, UriError) or an OSError, which b2h_robot.cli.main reports in
+    # one line, exit 2 (nothing is opened before node.run, which closes what it opened)
+    cfg = _apply_overrides(load_config(args.config), args)
+    setup_logging(cfg.log_level, cfg.log_format)
+    node = build_node(cfg)
 
     def _stop(signum, _frame):
         log_event("signal", signal=signal.Signals(signum).name)
@@ -129,13 +126,9 @@ def run(args: argparse.Namespace) -> int:
 
     from b2h_robot.common.paths import check_output_path
 
-    try:  # refused before the run, not after it (the metrics and the profile would be lost)
-        for flag, path in (("--metrics-out", args.metrics_out), ("--profile", args.profile)):
-            if path is not None:  # an empty path is refused (check_named_path), not taken for no file
-                check_output_path(path, flag)
-    except ValueError as e:
-        print(f"b2h-robot run: {e}", file=sys.stderr)
-        return 2
+    for flag, path in (("--metrics-out", args.metrics_out), ("--profile", args.profile)):
+        if path is not None:  # refused before the run, not after it (the metrics and the profile would be lost);
+            check_output_path(path, flag)  # an empty path too (check_named_path), not taken for no file
     profile = node.enable_profile() if args.profile else None
     signal.signal(signal.SIGINT, _stop)
     signal.signal(signal.SIGTERM, _stop)
@@ -143,12 +136,10 @@ def run(args: argparse.Namespace) -> int:
         signal.signal(signal.SIGUSR1, lambda s, f: node.request_calibration())
     from b2h_robot.bus.port import BusError
 
-    try:
+    try:  # a port that cannot be bound, a sink's file or option refused at open: an OSError or ValueError, main's
         metrics = node.run()
-    except (OSError, ValueError) as e:  # e.g. a port that cannot be bound, a sink's file or option refused at open
-        print(f"b2h-robot run: {e}", file=sys.stderr)
-        return 2
-    except BusError as e:  # a servo hand that cannot be opened or is not fit to move (the message says why)
+    except BusError as e:  # a servo hand that cannot be opened or is not fit to move (the message says why): the
+        # hardware failing, not a refusal of the input; exit 1
         print(f"b2h-robot run: {e}", file=sys.stderr)
         return 1
     if args.metrics_out:
