@@ -52,6 +52,52 @@ def test_check_output_path_makes_the_folder_and_leaves_nothing(tmp_path):
         check_output_path("/proc/b2h-rec.npz", "record:x")
 
 
+def test_output_file_removes_the_folders_it_made_when_what_follows_fails(tmp_path, monkeypatch):
+    """common.paths.output_file (import-official --out): the file's folders are made; a failed body (Ctrl+C too)
+    or a failed check removes again those it made that are still empty; folders that were there, or hold a file,
+    stay."""
+    from b2h_robot.common.paths import CreatedFolders, output_file
+
+    target = tmp_path / "new" / "deep" / "x.onnx"
+    for error in (RuntimeError("later failure"), KeyboardInterrupt()):
+        with pytest.raises(type(error)), output_file(target) as p:
+            assert p == target and p.parent.is_dir() and not p.exists()
+            raise error
+        assert not (tmp_path / "new").exists()
+    with pytest.raises(RuntimeError), output_file(target) as p:  # what the body wrote keeps its folders
+        (p.parent / "partial.txt").write_text("x")
+        raise RuntimeError("later failure")
+    assert (target.parent / "partial.txt").is_file()
+    (target.parent / "partial.txt").unlink()
+    with pytest.raises(RuntimeError), output_file(target):  # the folders were there before: they stay
+        raise RuntimeError("later failure")
+    assert target.parent.is_dir()
+    with output_file(tmp_path / "ok" / "y.onnx") as p:  # a body that succeeds keeps its folder and file
+        p.write_bytes(b"model")
+    assert p.read_bytes() == b"model"
+    with pytest.raises(ValueError, match=r"^--out: .* is a folder"), output_file(tmp_path / "ok"):
+        pass
+
+    real_open = Path.open
+
+    def no_probe(self, *a, **k):  # a folder where no file can be made (a read-only file system), even by root
+        if self.name.endswith(".probe"):
+            raise OSError(30, "Read-only file system")
+        return real_open(self, *a, **k)
+
+    monkeypatch.setattr(Path, "open", no_probe)
+    with pytest.raises(ValueError, match="--export: cannot write in"), output_file(tmp_path / "ro" / "z", "--export"):
+        pass
+    monkeypatch.undo()
+    assert not (tmp_path / "ro").exists()  # made by the check, removed when it refused the path
+    made = CreatedFolders()  # the same for folders made one by one (b2h-robot train's --out and --export)
+    with pytest.raises(RuntimeError), made.removed_on_failure():
+        made.mkdir(tmp_path / "run" / "a", "--out", tmp_path / "run" / "a")
+        made.check_output_path(tmp_path / "exp" / "m.onnx", "--export")
+        raise RuntimeError("later failure")
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["new", "ok"]
+
+
 def test_a_recording_that_cannot_be_saved_fails_the_run(tmp_path, monkeypatch):
     """A sink whose close() fails (disk full, the folder removed during the run): exit 1, metrics name it."""
     import b2h_robot.sinks.record as record

@@ -37,21 +37,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from b2h_robot.common.paths import CreatedFolders, check_output_path
+    from b2h_robot.common.paths import output_file
     from b2h_robot.train import require_torch
 
     require_torch()
     from b2h_robot.train.official import check_fps, import_official
 
     fps = check_fps(args.fps, "--fps")  # the options first, before the checkpoint is read
-    made = CreatedFolders()
-    top = made.first_missing(Path(args.out).parent)
-    out = check_output_path(args.out, "--out")  # makes the folder: removed again below if the import fails
-    made.note(top)
-    try:
+    with output_file(args.out, "--out") as out:  # its folder made if need be: removed again if the import fails
         path = import_official(args.checkpoint, args.preprocess, out, fps=fps)
-    except BaseException:
-        made.remove_if_empty()
-        raise
     print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)", file=sys.stderr)
     return 0

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import TypeVar
 
 __all__ = ["CreatedFolders", "check_named_path", "check_output_path", "drop_repeated_paths", "named_path_arg",
-           "note_repeated_paths", "output_folder"]
+           "note_repeated_paths", "output_file", "output_folder"]
 
 P = TypeVar("P", str, Path)
 
@@ -155,6 +155,25 @@ class CreatedFolders:
         if top is not None and top.is_dir():
             self.tops.append(top)
 
+    def check_output_path(self, path: str | Path, what: str) -> Path:
+        """:func:`check_output_path` (``path`` a file that can be written, its folder made if need be), the folders
+        it made noted, even when it then refuses the path (a folder where no file can be written)."""
+        top = self.first_missing(Path(path).parent)
+        try:
+            return check_output_path(path, what)
+        finally:
+            self.note(top)
+
+    @contextmanager
+    def removed_on_failure(self) -> Iterator[CreatedFolders]:
+        """While the body runs: when it fails (an exception, Ctrl+C too), the folders noted so far and those noted
+        in the body are removed again while they are empty (:meth:`remove_if_empty`), and the error goes on."""
+        try:
+            yield self
+        except BaseException:
+            self.remove_if_empty()
+            raise
+
     def remove_if_empty(self) -> None:
         for top in reversed(self.tops):
             if not top.is_dir():
@@ -177,8 +196,16 @@ def output_folder(path: str | Path, what: str = "--out") -> Iterator[Path]:
     p = Path(path)
     made = CreatedFolders()
     made.mkdir(p, what, p)
-    try:
+    with made.removed_on_failure():
         yield p
-    except BaseException:
-        made.remove_if_empty()
-        raise
+
+
+@contextmanager
+def output_file(path: str | Path, what: str = "--out") -> Iterator[Path]:
+    """The file path ``path`` once it can be written (:func:`check_output_path`: its folder made, with its missing
+    parents, if need be; refused, naming ``what``, when it is a folder or cannot be written).  When the body fails
+    (or the check itself, after making the folder), the folders made here that are still empty are removed again:
+    a failed run leaves no empty folder behind, as with :func:`output_folder`."""
+    made = CreatedFolders()
+    with made.removed_on_failure():
+        yield made.check_output_path(path, what)
