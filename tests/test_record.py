@@ -52,3 +52,42 @@ def test_uri_options(tmp_path):
         make_sink("printer:lp0")
     with pytest.raises(Exception, match="nosuchhand"):
         make_sink(f"record:{tmp_path / 'z.npz'}?hands=nosuchhand")
+
+
+@pytest.mark.parametrize("suffix", [".npz", ".mcap"])
+def test_a_run_refused_as_it_opens_keeps_an_earlier_recording(tmp_path, capsys, suffix):
+    """`b2h-robot run` refused when its source opens (the UDP port held by another program) records no frame: the
+    recording already at the path stays as it was (the .npz recorder wrote an empty clip over it, the MCAP one
+    truncated it when it opened)."""
+    import socket
+
+    from b2h_robot.cli.main import main
+
+    if suffix == ".mcap":
+        pytest.importorskip("mcap", reason="the [mcap] extra is not installed")
+    rec = tmp_path / f"session{suffix}"
+    rec.write_bytes(b"yesterday's recording")
+    taken = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    taken.bind(("127.0.0.1", 0))
+    port = taken.getsockname()[1]
+    try:
+        rc = main(["run", "--source", f"udp://127.0.0.1:{port}?profile=nao", "--sink", f"record:{rec}",
+                   "--duration", "1", "--log-level", "error"])  # fmt: skip
+    finally:
+        taken.close()
+    assert rc == 2 and f"cannot bind UDP 127.0.0.1:{port}" in capsys.readouterr().err
+    assert rec.read_bytes() == b"yesterday's recording"
+    assert sorted(p.name for p in tmp_path.iterdir()) == [rec.name]  # no temporary file left either
+
+
+def test_a_recorder_that_got_no_frame_writes_nothing_and_says_so(tmp_path):
+    s = RecordSink(tmp_path / "r.npz")
+    s.open()
+    s.close()
+    assert not (tmp_path / "r.npz").exists()
+    assert s.metrics()["frames"] == 0 and "no file written" in s.metrics()["not_written"]
+    s = RecordSink(tmp_path / "r.npz")
+    s.open()
+    s.write(_frame(0))
+    s.close()
+    assert load_clip(tmp_path / "r.npz").n_frames == 1 and "not_written" not in s.metrics()

@@ -144,6 +144,13 @@ def test_uri_and_errors(tmp_path):
     s = McapRecordSink(empty)
     s.open()
     s.close()
+    assert not empty.exists() and "no file written" in s.metrics()["not_written"]  # no frame, no file
+    from mcap.writer import Writer
+
+    with empty.open("wb") as f:  # a valid MCAP file without a /tf message
+        w = Writer(f)
+        w.start(profile="ros2")
+        w.finish()
     with pytest.raises(ClipFormatError, match="no /tf messages"):
         read_motion(empty)
 

@@ -11,7 +11,8 @@ weight of each tick, 0..1) and, for every robot hand that reaches the recorder, 
 (T, n_joints) commanded joint angles in radians with the joint names in ``meta["robot_<hand>"]``.
 A hand is recorded if a sink drives it, or if ``hands=`` names it (the recorder then asks the node
 to retarget it).  The file is written atomically on :meth:`close` (also
-on SIGINT/SIGTERM, through the node's shutdown).
+on SIGINT/SIGTERM, through the node's shutdown); a run in which no frame reached the recorder (refused as it
+opened: a port taken, a bus unplugged) writes none, so it never replaces an earlier recording with an empty one.
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ from b2h_robot.sinks.base import NodeFrame, Sink
 __all__ = ["RecordSink", "from_uri", "STATUS_NAMES"]
 
 STATUS_NAMES = ("ok", "warmup", "stalled", "resuming")
+#: the recorders' metrics note when no frame reached them: no file is written, one already there is kept
+NOTHING_RECORDED = "no frame reached the recorder: no file written (a file already at the path is kept)"
 
 
 class RecordSink(Sink):
@@ -105,12 +108,16 @@ class RecordSink(Sink):
         if self._closed:
             return
         self._closed = True
+        if not self._t:  # a run refused as it opened (a port taken, a bus unplugged) must not replace a recording
+            return
         self._written = save_clip(self.to_clip(), self.path)
 
     def metrics(self) -> dict[str, Any]:
         out: dict[str, Any] = {"frames": len(self._t), "robot_hands": sorted(self._robot)}
         if self._written is not None:
             out["path"] = str(self._written)
+        elif self._closed:
+            out["not_written"] = NOTHING_RECORDED
         return out
 
 

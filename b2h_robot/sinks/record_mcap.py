@@ -6,7 +6,8 @@ Topics, frames and message types: :mod:`b2h_robot.formats.ros2_bag`.  The file i
 calls cost about 1 ms a tick for the ``/tf`` tree).  Stamps
 and log times are the wall clock when the node opened the sink plus the frame's node time ``t_s``, so a
 recording plays at the speed it was made.  The robot hands recorded are those the node retargets for any
-sink, plus the ``hands=`` list (as the ``.npz`` recorder does).  The file is finished (summary, index) on
+sink, plus the ``hands=`` list (as the ``.npz`` recorder does).  The file is created at the first frame (a run
+refused as it opens leaves a recording already at the path as it was) and finished (summary, index) on
 :meth:`close`, also on SIGINT / SIGTERM through the node's shutdown.
 """
 
@@ -21,6 +22,7 @@ from b2h_robot.common.paths import check_output_path
 from b2h_robot.formats import ros2_bag as bag
 from b2h_robot.formats import ros2_cdr as cdr
 from b2h_robot.sinks.base import NodeFrame, Sink
+from b2h_robot.sinks.record import NOTHING_RECORDED
 
 METRICS_EVERY_S = 1.0
 _LEVEL = {"ok": 0, "warmup": 1, "resuming": 1, "stalled": 2}  # DiagnosticStatus OK / WARN / ERROR
@@ -73,6 +75,7 @@ class McapRecordSink(Sink):
         self._last_t_ns = 0
         self._n = {"frames": 0, "messages": 0}
         self._hands_seen: set[str] = set()
+        self._opened = False
         self._closed = False
 
     def set_rate(self, rate_hz: float) -> None:
@@ -83,21 +86,28 @@ class McapRecordSink(Sink):
         self._node_metrics = fn
 
     def open(self) -> None:
-        if self._writer is not None:
+        """Checks the libraries and the path now; the file is created at the first frame, so that a run refused as
+        it opens (a port taken, a bus unplugged) leaves a recording already at the path as it was."""
+        if self._opened:
             return
         try:
-            from mcap.well_known import SchemaEncoding
-            from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
+            import mcap.writer  # noqa: F401
         except ImportError as e:
             raise ImportError(f"record:{self.path}: MCAP recordings need the mcap libraries: {bag.EXTRA_HINT}") from e
         check_output_path(self.path, self.name)
+        self._t0_ns = time.time_ns()
+        self._opened = True
+
+    def _start(self) -> None:
+        from mcap.well_known import SchemaEncoding
+        from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
+
         self._file = self.path.open("wb")
         self._writer = Writer(self._file, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD)
         self._writer.start(profile="ros2", library=f"{LIBRARY_IDENTIFIER}; b2h-robot record sink")
         for dt in (bag.TF_MESSAGE, bag.JOINT_STATE, bag.DIAGNOSTIC_ARRAY):
             self._schemas[dt] = self._writer.register_schema(dt, SchemaEncoding.ROS2, bag.msgdef(dt).encode())
         self._writer.add_metadata(bag.METADATA_NAME, {"fps": f"{self.fps:g}", "writer": "b2h-robot record sink"})
-        self._t0_ns = time.time_ns()
 
     def _put(self, topic: str, datatype: str, data: bytes, t_ns: int, seq: int) -> None:
         channel = self._channels.get(topic)
@@ -112,6 +122,7 @@ class McapRecordSink(Sink):
             raise RuntimeError(f"{self.name}: write() after close()")
         if self._writer is None:
             self.open()
+            self._start()
         t_ns = self._t0_ns + int(round(frame.t_s * 1e9))
         t_ns = max(t_ns, self._last_t_ns)
         self._last_t_ns = t_ns
@@ -157,4 +168,9 @@ class McapRecordSink(Sink):
             self._file.close()
 
     def metrics(self) -> dict[str, Any]:
-        return {**self._n, "path": str(self.path), "robot_hands": sorted(self._hands_seen)}
+        out: dict[str, Any] = {**self._n, "robot_hands": sorted(self._hands_seen)}
+        if self._writer is not None:
+            out["path"] = str(self.path)
+        elif self._closed:
+            out["not_written"] = NOTHING_RECORDED
+        return out
