@@ -380,3 +380,28 @@ def test_an_abbreviated_option_is_refused_not_guessed(capsys):
         assert exc.value.code == 2
         err = capsys.readouterr().err
         assert f"unrecognized arguments: {typed}" in err and "Traceback" not in err, (argv, err)
+
+
+def test_eval_and_run_leave_no_output_folder_when_they_fail(tmp_path, capsys):
+    """--plot (eval) and --metrics-out / --profile (run) make their folders before the work so that a path that
+    cannot be written is refused first; a run that then fails removes the folders it made while they are empty."""
+    import socket
+
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, arms=np.zeros((10, 5, 3)))
+    assert main(["eval", "--data", str(bad), "--lookahead", "off", "--plot", str(tmp_path / "p" / "q" / "e.png")]) == 2
+    assert "bad.npz" in capsys.readouterr().err and not (tmp_path / "p").exists()
+    taken = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    taken.bind(("127.0.0.1", 0))
+    port = taken.getsockname()[1]
+    try:
+        assert main(["run", "--source", f"udp://127.0.0.1:{port}?profile=nao", "--duration", "1", "--log-level",
+                     "error", "--metrics-out", str(tmp_path / "m" / "m.json"), "--profile",
+                     str(tmp_path / "f" / "p.txt")]) == 2  # fmt: skip
+    finally:
+        taken.close()
+    assert f"cannot bind UDP 127.0.0.1:{port}" in capsys.readouterr().err
+    assert not (tmp_path / "m").exists() and not (tmp_path / "f").exists()
+    (tmp_path / "keep").mkdir()
+    assert main(["eval", "--data", str(bad), "--lookahead", "off", "--plot", str(tmp_path / "keep" / "e.png")]) == 2
+    assert (tmp_path / "keep").is_dir()  # a folder that was there stays

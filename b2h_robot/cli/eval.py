@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from b2h_robot.common.paths import named_path_arg
+from b2h_robot.common.paths import CreatedFolders, named_path_arg
 
 NAME = "eval"
 HELP = "score a generator against the median, nearest-neighbour and still-hand baselines (mm, Procrustes-aligned)"
@@ -66,7 +66,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from b2h_robot.common.paths import check_output_path, unique_paths
+    made = CreatedFolders()  # the folder --plot made: removed again while empty if the evaluation fails
+    with made.removed_on_failure():
+        return _evaluate(args, made)
+
+
+def _evaluate(args: argparse.Namespace, made: CreatedFolders) -> int:
+    from b2h_robot.common.paths import unique_paths
     from b2h_robot.evaluate.baselines import MedianHandPose, NearestNeighbourSegments, StillHand
     from b2h_robot.evaluate.dataset import collect_clips, resample_clip
     from b2h_robot.evaluate.report import PlannedPredictor, evaluate, format_table, plot_errors
@@ -85,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
     if args.nn_segment < 1:
         raise ValueError(f"--nn-segment must be a number of frames >= 1, got {args.nn_segment}")
     if args.plot is not None:  # refused before the evaluation, not after it
-        check_output_path(args.plot, "--plot")
+        made.check_output_path(args.plot, "--plot")
     gen = HandGenerator(args.model, intra_op_threads=args.threads)
     licences = licence_lines(gen.metadata.get(md.KEY_TRAINING_DATA, {}))
     for line in licences:

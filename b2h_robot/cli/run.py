@@ -124,24 +124,26 @@ def run(args: argparse.Namespace) -> int:
         log_event("signal", signal=signal.Signals(signum).name)
         node.stop()
 
-    from b2h_robot.common.paths import check_output_path
-
-    for flag, path in (("--metrics-out", args.metrics_out), ("--profile", args.profile)):
-        if path is not None:  # refused before the run, not after it (the metrics and the profile would be lost);
-            check_output_path(path, flag)  # an empty path too (check_named_path), not taken for no file
-    profile = node.enable_profile() if args.profile else None
-    signal.signal(signal.SIGINT, _stop)
-    signal.signal(signal.SIGTERM, _stop)
-    if hasattr(signal, "SIGUSR1"):
-        signal.signal(signal.SIGUSR1, lambda s, f: node.request_calibration())
     from b2h_robot.bus.port import BusError
+    from b2h_robot.common.paths import CreatedFolders
 
-    try:  # a port that cannot be bound, a sink's file or option refused at open: an OSError or ValueError, main's
-        metrics = node.run()
-    except BusError as e:  # a servo hand that cannot be opened or is not fit to move (the message says why): the
-        # hardware failing, not a refusal of the input; exit 1
-        print(f"b2h-robot run: {e}", file=sys.stderr)
-        return 1
+    made = CreatedFolders()  # the folders --metrics-out and --profile made: removed again while empty if the run fails
+    with made.removed_on_failure():
+        for flag, path in (("--metrics-out", args.metrics_out), ("--profile", args.profile)):
+            if path is not None:  # refused before the run, not after it (the metrics and the profile would be lost);
+                made.check_output_path(path, flag)  # an empty path too (check_named_path), not taken for no file
+        profile = node.enable_profile() if args.profile else None
+        signal.signal(signal.SIGINT, _stop)
+        signal.signal(signal.SIGTERM, _stop)
+        if hasattr(signal, "SIGUSR1"):
+            signal.signal(signal.SIGUSR1, lambda s, f: node.request_calibration())
+        try:  # a port that cannot be bound, a sink's file or option refused at open: an OSError or ValueError, main's
+            metrics = node.run()
+        except BusError as e:  # a servo hand that cannot be opened or is not fit to move (the message says why): the
+            # hardware failing, not a refusal of the input; exit 1
+            made.remove_if_empty()
+            print(f"b2h-robot run: {e}", file=sys.stderr)
+            return 1
     if args.metrics_out:
         write_metrics(args.metrics_out, metrics)
     if profile is not None:
