@@ -81,6 +81,11 @@ def test_a_run_refused_as_it_opens_keeps_an_earlier_recording(tmp_path, capsys, 
 
 
 def test_a_recorder_that_got_no_frame_writes_nothing_and_says_so(tmp_path):
+    s = RecordSink(tmp_path / "new" / "r.npz")
+    s.open()
+    assert (tmp_path / "new").is_dir()  # made by open (the path is checked before the run)
+    s.close()
+    assert not (tmp_path / "new").exists()  # nothing recorded: no file, and the folder it made is gone again
     s = RecordSink(tmp_path / "r.npz")
     s.open()
     s.close()

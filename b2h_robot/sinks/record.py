@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from b2h_robot.common.paths import check_output_path
+from b2h_robot.common.paths import CreatedFolders
 from b2h_robot.common.uri import UriError, parse_uri
 from b2h_robot.formats.clip import Clip, save_clip
 from b2h_robot.sinks.base import NodeFrame, Sink
@@ -51,6 +51,7 @@ class RecordSink(Sink):
         self._robot: dict[str, list[np.ndarray]] = {}
         self._robot_names: dict[str, tuple[str, ...]] = {}
         self._written: Path | None = None
+        self._made = CreatedFolders()  # the folders open() made for the path: removed again if nothing is recorded
         self._closed = False
 
     def set_rate(self, rate_hz: float) -> None:
@@ -58,7 +59,7 @@ class RecordSink(Sink):
         self.fps = float(rate_hz)
 
     def open(self) -> None:
-        check_output_path(self.path, self.name)  # refused now, not when the session's frames are saved
+        self._made.check_output_path(self.path, self.name)  # refused now, not when the session's frames are saved
 
     def write(self, frame: NodeFrame) -> None:
         n = len(self._t)
@@ -109,6 +110,7 @@ class RecordSink(Sink):
             return
         self._closed = True
         if not self._t:  # a run refused as it opened (a port taken, a bus unplugged) must not replace a recording
+            self._made.remove_if_empty()
             return
         self._written = save_clip(self.to_clip(), self.path)
 

@@ -18,7 +18,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from b2h_robot.common.paths import check_output_path
+from b2h_robot.common.paths import CreatedFolders
 from b2h_robot.formats import ros2_bag as bag
 from b2h_robot.formats import ros2_cdr as cdr
 from b2h_robot.sinks.base import NodeFrame, Sink
@@ -76,6 +76,7 @@ class McapRecordSink(Sink):
         self._n = {"frames": 0, "messages": 0}
         self._hands_seen: set[str] = set()
         self._opened = False
+        self._made = CreatedFolders()  # the folders open() made for the path: removed again if nothing is recorded
         self._closed = False
 
     def set_rate(self, rate_hz: float) -> None:
@@ -94,7 +95,7 @@ class McapRecordSink(Sink):
             import mcap.writer  # noqa: F401
         except ImportError as e:
             raise ImportError(f"record:{self.path}: MCAP recordings need the mcap libraries: {bag.EXTRA_HINT}") from e
-        check_output_path(self.path, self.name)
+        self._made.check_output_path(self.path, self.name)
         self._t0_ns = time.time_ns()
         self._opened = True
 
@@ -158,6 +159,7 @@ class McapRecordSink(Sink):
             return
         self._closed = True
         if self._writer is None:
+            self._made.remove_if_empty()
             return
         try:
             if self._node_metrics is not None and self._n["frames"]:
