@@ -405,3 +405,15 @@ def test_eval_and_run_leave_no_output_folder_when_they_fail(tmp_path, capsys):
     (tmp_path / "keep").mkdir()
     assert main(["eval", "--data", str(bad), "--lookahead", "off", "--plot", str(tmp_path / "keep" / "e.png")]) == 2
     assert (tmp_path / "keep").is_dir()  # a folder that was there stays
+
+
+def test_hw_calibrate_and_bench_leave_no_output_folder_when_they_fail(tmp_path, capsys):
+    """hw calibrate --out (an unplugged port) and bench --variants-dir (a model that is not there) make their folders
+    when they check them; the command failing after that removes them again while they are empty."""
+    out = tmp_path / "cal" / "sub" / "hand.calibration.toml"
+    assert main(["hw", "calibrate", "--port", "/dev/ttyNOPE", "--hand", "leap_right", "--out", str(out),
+                 "--yes", "--range-seconds", "1"]) == 1  # fmt: skip  (hw: a bus that fails is exit 1)
+    assert "/dev/ttyNOPE: no such serial port" in capsys.readouterr().err and not (tmp_path / "cal").exists()
+    assert main(["bench", "--runs", "1", "--variants", "--variants-dir", str(tmp_path / "v" / "w"),
+                 "--model", str(tmp_path / "nope.onnx")]) == 2  # fmt: skip
+    assert "nope.onnx" in capsys.readouterr().err and not (tmp_path / "v").exists()

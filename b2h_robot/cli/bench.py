@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from b2h_robot.common.paths import named_path_arg
+from b2h_robot.common.paths import CreatedFolders, named_path_arg
 
 NAME = "bench"
 HELP = "benchmark the generator: one 64-frame window on one thread (onnxruntime vs PyTorch eager)"
@@ -38,13 +38,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
-def check_variants_dir(folder: Path) -> Path:
-    """``--variants-dir``: a folder (made if need be) that files can be written in; else a ValueError naming it."""
-    from b2h_robot.common.paths import check_output_path
-
+def check_variants_dir(folder: Path, made: CreatedFolders | None = None) -> Path:
+    """``--variants-dir``: a folder (made if need be, noted in ``made``) that files can be written in; else a
+    ValueError naming it."""
     if folder.exists() and not folder.is_dir():
         raise ValueError(f"--variants-dir {folder}: a file, expected a folder for the variant models")
-    check_output_path(folder / "variant.onnx", "--variants-dir")  # makes the folder, tries a file in it
+    (made or CreatedFolders()).check_output_path(folder / "variant.onnx", "--variants-dir")  # makes it, tries a file
     return folder
 
 
@@ -105,6 +104,12 @@ def _variants(model_path: Path, folder: Path) -> dict[str, Path]:
 
 
 def run(args: argparse.Namespace) -> int:
+    made = CreatedFolders()  # the --variants-dir folder made: removed again while empty if the benchmark fails
+    with made.removed_on_failure():
+        return _bench(args, made)
+
+
+def _bench(args: argparse.Namespace, made: CreatedFolders) -> int:
     import numpy as np
     import onnxruntime as ort
 
@@ -119,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--warmup must be >= 0, got {args.warmup}")
     vdir = args.variants_dir
     if vdir is not None and (args.variants or (vdir.exists() and not vdir.is_dir())):
-        check_variants_dir(vdir)  # before the timing; a file is refused even without --variants (which ignores it)
+        check_variants_dir(vdir, made)  # before the timing; a file is refused even without --variants
     gen = open_generator(args.model, intra_op_threads=1)
     w = gen.window_frames
     rng = np.random.default_rng(0)

@@ -338,23 +338,35 @@ def calibration_path(profile) -> Path:
     return Path(profile.source_path).with_name(f"{profile.name}.calibration.toml")
 
 
-def _calibration_out(args, profile) -> Path:
-    """Where the calibration goes, checked now: a path that cannot be written would lose the recorded range."""
-    from b2h_robot.common.paths import check_output_path
-
+def _calibration_out(args, profile, made) -> Path:
+    """Where the calibration goes, checked now: a path that cannot be written would lose the recorded range.  The
+    folders made for it are noted in ``made`` (a :class:`~b2h_robot.common.paths.CreatedFolders`)."""
     if args.out is not None:  # an empty --out is refused, not taken for the default
-        return check_output_path(args.out, "--out")
-    return check_output_path(calibration_path(profile), f"the calibration file beside {profile.name}'s profile "
-                                                        "(give --out FILE)")  # fmt: skip
+        return made.check_output_path(args.out, "--out")
+    return made.check_output_path(calibration_path(profile), f"the calibration file beside {profile.name}'s "
+                                                             "profile (give --out FILE)")  # fmt: skip
 
 
 def _calibrate(args) -> int:
+    """``hw calibrate``; a calibration that is not written (a bus that fails, a servo that does not answer, the user
+    stopping it) leaves no empty folder that ``--out`` made."""
+    from b2h_robot.common.paths import CreatedFolders
+
+    made = CreatedFolders()
+    with made.removed_on_failure():
+        rc = _calibrate_into(args, made)
+    if rc != 0:
+        made.remove_if_empty()
+    return rc
+
+
+def _calibrate_into(args, made) -> int:
     from b2h_robot.bus.tables import model_by_name
 
     _check_number(args.range_seconds, "--range-seconds", positive=True)
     profile = _profile(args)
     protocol, baud = _protocol_baud(args, profile)
-    out = _calibration_out(args, profile)
+    out = _calibration_out(args, profile, made)
     port = _port(args, protocol, baud)
     models = [model_by_name(a.model) for a in profile.actuators]
     ids = [a.id for a in profile.actuators]
