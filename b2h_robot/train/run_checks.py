@@ -129,8 +129,6 @@ def check_options(args: argparse.Namespace) -> None:
 def prepare_outputs(args: argparse.Namespace, made: CreatedFolders) -> None:
     """``--out`` a folder that can be written and holds no run unless ``--resume`` (then its ``last.pt``);
     ``--export`` a file that can be written (``check_output_path``)."""
-    from b2h_robot.common.paths import check_output_path
-
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out}: is a file, expected a folder")
@@ -159,9 +157,7 @@ def prepare_outputs(args: argparse.Namespace, made: CreatedFolders) -> None:
         above = next((p for p in export.parents if p.exists()), None)
         if above is not None and not above.is_dir():
             raise ValueError(f"--export {export}: is inside {above}, a file; expected a file path in a folder")
-        top = made.first_missing(export.parent)
-        check_output_path(export, "--export")  # a folder, a path under a file, no write permission: refused now
-        made.note(top)
+        made.check_output_path(export, "--export")  # a folder, a path under a file, no write permission: refused now
 
 
 @dataclass
