@@ -467,3 +467,12 @@ def test_cli_train_ema_decay_is_checked(tmp_path, capsys):
     rc = main(["train", "--data", str(clips), "--out", str(tmp_path / "r"), "--ema-decay", "0.999", "--distributed"])
     assert rc == 2
     assert "--ema-decay is only supported by the single-process trainer" in capsys.readouterr().err
+
+
+def test_train_config_takes_the_one_frame_rate_rule():
+    """TrainConfig (the API, and a checkpoint's config read back) refuses what --fps and clip files refuse: the
+    rule of formats.clip.fps_problem, 1 to 1000 fps (it took any finite number > 0)."""
+    for bad in (0.5, 2000.0, float("nan"), True):
+        with pytest.raises(ValueError, match="fps must be"):
+            TrainConfig(fps=bad)
+    assert TrainConfig(fps=25).fps == 25 and TrainConfig(fps=1000.0).fps == 1000.0

@@ -33,7 +33,7 @@ import torch
 from torch import nn
 
 from b2h_robot.evaluate.dataset import NamedClip, Split, describe, make_windows, resample_clip, standardisation
-from b2h_robot.formats.clip import Clip
+from b2h_robot.formats.clip import Clip, fps_problem
 from b2h_robot.model.ood import OodStats, fit_ood_stats
 from b2h_robot.progress import progress
 from b2h_robot.skeleton import arm_input as arm_input_mod
@@ -124,7 +124,10 @@ class TrainConfig:
             if not tempo_factor_ok(v):
                 raise ValueError(f"tempo={self.tempo!r}: expected factors from 0.25 to 4 other than 1 "
                                  "(1 is the clip itself)")
-        for name, low, strict in (("lr", 0.0, True), ("adv_weight", 0.0, False), ("fps", 0.0, True)):
+        fps_wrong = fps_problem(self.fps)  # the one frame-rate rule (1 to 1000 fps), as --fps and clip files
+        if fps_wrong is not None:
+            raise ValueError(f"fps {fps_wrong}")
+        for name, low, strict in (("lr", 0.0, True), ("adv_weight", 0.0, False)):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and (v > low if strict else v >= low)):
                 raise ValueError(f"{name}={v!r}: expected a finite number {'>' if strict else '>='} {low:g}")
