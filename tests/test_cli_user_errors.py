@@ -417,3 +417,20 @@ def test_hw_calibrate_and_bench_leave_no_output_folder_when_they_fail(tmp_path, 
     assert main(["bench", "--runs", "1", "--variants", "--variants-dir", str(tmp_path / "v" / "w"),
                  "--model", str(tmp_path / "nope.onnx")]) == 2  # fmt: skip
     assert "nope.onnx" in capsys.readouterr().err and not (tmp_path / "v").exists()
+
+
+def test_refuse_overwriting_inputs_sees_one_file_through_any_name(tmp_path, monkeypatch):
+    import os
+
+    from b2h_robot.common.paths import refuse_overwriting_inputs
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "in.npz").write_bytes(b"x")
+    os.symlink(tmp_path / "in.npz", tmp_path / "link.npz")
+    os.link(tmp_path / "in.npz", tmp_path / "hard.npz")
+    for out in ("in.npz", "./in.npz", str(tmp_path / "in.npz"), "link.npz", "hard.npz", "sub/../in.npz"):
+        with pytest.raises(ValueError, match=r"--out: .* is the input \(in.npz\); writing it would destroy"):
+            refuse_overwriting_inputs([("--out", out)], [("the input", "in.npz")])
+    with pytest.raises(ValueError, match="--profile: m.json is also --metrics-out's file"):
+        refuse_overwriting_inputs([("--metrics-out", "m.json"), ("--profile", "./m.json")])
+    refuse_overwriting_inputs([("--out", "new.npz"), ("--metrics-out", "m.json")], [("the input", "in.npz")])

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import TypeVar
 
 __all__ = ["CreatedFolders", "check_named_path", "check_output_path", "drop_repeated_paths", "named_path_arg",
-           "note_repeated_paths", "output_file", "output_folder"]
+           "note_repeated_paths", "output_file", "output_folder", "refuse_overwriting_inputs"]
 
 P = TypeVar("P", str, Path)
 
@@ -97,6 +97,33 @@ def named_path_arg(kind: str = "file") -> Callable[[str], Path]:
         return Path(text)
 
     return named_path
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    if a.resolve() == b.resolve():  # the same path through any spelling or symbolic link, existing or not
+        return True
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b)  # hard links
+    except OSError:
+        return False
+
+
+def refuse_overwriting_inputs(outputs: Sequence[tuple[str, str | Path]],
+                              inputs: Sequence[tuple[str, str | Path]] = ()) -> None:  # fmt: skip
+    """A ValueError, naming both, when an output path is one of the command's inputs or another of its outputs (the
+    same file through any spelling or link): a command never writes over what it reads, nor two of its outputs over
+    each other.  ``outputs`` and ``inputs``: ``(what, path)`` pairs, ``what`` naming the option (``--metrics-out``,
+    ``record:run.npz``, ``the input``)."""
+    outs = [(w, Path(p)) for w, p in outputs]
+    for k, (what, out) in enumerate(outs):
+        for in_what, src in inputs:
+            if _same_file(out, Path(src)):
+                raise ValueError(f"{what}: {out} is {in_what} ({src}); writing it would destroy what the command "
+                                 "reads: give another output path")
+        for other_what, other in outs[:k]:
+            if _same_file(out, other):
+                raise ValueError(f"{what}: {out} is also {other_what}'s file; one of them would overwrite the other: "
+                                 "give each output its own path")
 
 
 def check_output_path(path: str | Path, what: str) -> Path:
