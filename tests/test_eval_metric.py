@@ -103,5 +103,13 @@ def test_eval_cli_json_and_plot(tmp_path, capsys):
     assert d["frames"] == 260 and len(d["clips"]) == 2 and d["label"] == "unit"
     assert all(np.isfinite([d["model_mm"], d["median_mm"], d["nn_mm"]]))
     assert (tmp_path / "err.png").stat().st_size > 1000
-    rc = main(["eval", "--data", str(test_dir)])
-    assert rc == 0 and "overall" in capsys.readouterr().out
+    rc = main(["eval", "--data", str(test_dir), "--lookahead", "off"])
+    out = capsys.readouterr().out
+    assert rc == 0 and "overall" in out
+    # still hands have no high-frequency share: the text says n/a (it printed "None%"); the JSON keeps null
+    assert "relaxed: finger speed" in out and "high-freq n/a" in out and "None" not in out
+    for bad in ("err.txt", "err"):  # refused before the evaluation, naming --plot (it failed after it, unnamed)
+        assert main(["eval", "--data", str(test_dir), "--lookahead", "off", "--plot", str(tmp_path / bad)]) == 2
+        err = capsys.readouterr().err
+        assert f"--plot {tmp_path / bad}: " in err and "not an image type it can write" in err and ".png" in err
+        assert "overall" not in err

@@ -91,6 +91,7 @@ def _evaluate(args: argparse.Namespace, made: CreatedFolders) -> int:
     if args.nn_segment < 1:
         raise ValueError(f"--nn-segment must be a number of frames >= 1, got {args.nn_segment}")
     if args.plot is not None:  # refused before the evaluation, not after it
+        _check_plot_format(args.plot)
         made.check_output_path(args.plot, "--plot")
     gen = HandGenerator(args.model, intra_op_threads=args.threads)
     licences = licence_lines(gen.metadata.get(md.KEY_TRAINING_DATA, {}))
@@ -162,11 +163,13 @@ def _evaluate(args: argparse.Namespace, made: CreatedFolders) -> int:
             print("error ratios, pooled (model mode / baseline, below 1 = the model helps):")
             for k, v in ratios.items():
                 print(f"  {k.removesuffix('_ratio').replace('_vs_', ' / ')}: {v}")
-        print("realism (ratios to the ground truth, 1.0 = right; see b2h_robot.evaluate.realism):")
+        print("realism (ratios to the ground truth, 1.0 = right; n/a: the fingers do not move; see "
+              "b2h_robot.evaluate.realism):")
         for p in report.predictors:
-            print(f"  {p}: finger speed {d[f'{p}_finger_speed_ratio']}, finger jerk {d[f'{p}_finger_jerk_ratio']}, "
-                  f"high-freq {d[f'{p}_high_freq_pct']}%, frames out of anatomical range {d[f'{p}_out_of_range_pct']}%")
-        print(f"  ground truth: high-freq {d['gt_high_freq_pct']}%, "
+            print(f"  {p}: finger speed {_shown(d[f'{p}_finger_speed_ratio'])}, finger jerk "
+                  f"{_shown(d[f'{p}_finger_jerk_ratio'])}, high-freq {_shown(d[f'{p}_high_freq_pct'], '%')}, "
+                  f"frames out of anatomical range {d[f'{p}_out_of_range_pct']}%")
+        print(f"  ground truth: high-freq {_shown(d['gt_high_freq_pct'], '%')}, "
               f"frames out of anatomical range {d['gt_out_of_range_pct']}%")
         print(f"OOD prior: {gen.ood_status}")
         for c in d["clips"]:
@@ -195,6 +198,27 @@ def _dataset_clips(args: argparse.Namespace, paths: list[str], fps: float, part:
     print(f"scoring the {chosen} part of {', '.join(r['dataset'] for r in split.sources)}: {len(clips)} takes "
           f"({split.sources[0]['split']})", file=sys.stderr)
     return clips, chosen
+
+
+def _shown(v: float | None, unit: str = "") -> str:
+    """A realism figure for the text table: ``n/a`` where it is undefined (a hand that does not move has no
+    high-frequency share and no speed ratio to speak of; the JSON keeps null)."""
+    return "n/a" if v is None else f"{v}{unit}"
+
+
+def _check_plot_format(path: Path) -> None:
+    """``--plot`` names a file type matplotlib writes (png, pdf, svg, ...), checked before the evaluation so that a
+    wrong suffix does not lose it."""
+    suffix = path.suffix.lower().lstrip(".")
+    try:
+        from matplotlib.figure import Figure
+    except ImportError:
+        raise ImportError("--plot needs matplotlib: pip install 'b2h-robot[viz]'") from None
+    kinds = Figure().canvas.get_supported_filetypes()
+    if suffix not in kinds:
+        got = f"'.{suffix}'" if suffix else "no suffix"
+        raise ValueError(f"--plot {path}: {got} is not an image type it can write; use one of "
+                         f"{', '.join('.' + k for k in sorted(kinds))}")
 
 
 def _short_name(name: str, keep: int = 40) -> str:
