@@ -55,3 +55,15 @@ def test_show_errors(tmp_path, capsys):
     assert cli_main(["show", str(tmp_path / "missing.npz"), "--out", str(tmp_path / "x.png")]) == 2
     assert "file not found" in capsys.readouterr().err
     assert cli_main(["show", str(p), "--out", str(tmp_path / "x.png"), "--start-s", "5"]) == 2
+    assert "--start-s/--end-s: empty time range 5..the end s (the clip is " in capsys.readouterr().err  # not None
+
+
+def test_show_checks_its_picture_path_before_drawing(tmp_path, capsys):
+    """A folder named like the picture, or the clip itself as --out, are refused before the drawing (a folder gave
+    a bare '[Errno 21] Is a directory' after it)."""
+    p = save_clip(_clip(), tmp_path / "c.npz")
+    (tmp_path / "dir.png").mkdir()
+    assert cli_main(["show", str(p), "--out", str(tmp_path / "dir.png")]) == 2
+    assert f"--out: {tmp_path / 'dir.png'} is a folder; expected a file path" in capsys.readouterr().err
+    assert cli_main(["show", str(p), "--out", str(tmp_path / "new" / "x.png"), "--frames", "1"]) == 0
+    assert "(1 frame of " in capsys.readouterr().out and (tmp_path / "new" / "x.png").is_file()

@@ -50,6 +50,10 @@ def run(args: argparse.Namespace) -> int:
     check_named_path(args.out, "--out")
     if Path(args.out).suffix.lower() not in (".png", ".jpg", ".jpeg", ".svg", ".pdf"):
         raise ValueError(f"--out {args.out}: expected a picture file (.png, .jpg, .svg, .pdf)")
+    from b2h_robot.common.paths import check_output_path, refuse_overwriting_inputs
+
+    refuse_overwriting_inputs([("--out", args.out)], [("the clip", args.clip)])
+    check_output_path(args.out, "--out")  # a folder of that name, a folder that cannot be written: before drawing
     clip = read_motion(args.clip, args.joint_map, partial=True)  # a cut-off recording: drawn up to the cut
     warning = truncation_warning(args.clip, clip)
     if warning:
@@ -57,7 +61,10 @@ def run(args: argparse.Namespace) -> int:
     start = 0 if args.start_s is None else max(0, int(round(args.start_s * clip.fps)))
     stop = clip.n_frames if args.end_s is None else min(clip.n_frames, int(round(args.end_s * clip.fps)) + 1)
     if start >= stop:
-        raise ValueError(f"empty time range {args.start_s}..{args.end_s} s (clip is {clip.duration_s:.2f} s)")
+        lo = "the start" if args.start_s is None else f"{args.start_s:g}"
+        hi = "the end" if args.end_s is None else f"{args.end_s:g}"
+        what = "an empty clip (0 frames)" if clip.n_frames == 0 else f"the clip is {clip.duration_s:.2f} s"
+        raise ValueError(f"--start-s/--end-s: empty time range {lo}..{hi} s ({what})")
     try:
         from b2h_robot.viz.stick import draw_clip, pick_frames
     except ImportError as e:  # pragma: no cover
@@ -69,5 +76,5 @@ def run(args: argparse.Namespace) -> int:
     except RuntimeError as e:
         print(f"b2h-robot show: {e}", file=sys.stderr)
         return 1
-    print(f"wrote {out} ({len(frames)} frames of {clip.n_frames})")
+    print(f"wrote {out} ({len(frames)} frame{'s' if len(frames) != 1 else ''} of {clip.n_frames})")
     return 0
