@@ -269,3 +269,16 @@ def test_a_recording_rate_that_is_not_a_plausible_number_names_file_and_field(tm
     assert main(["convert", str(tmp_path / "thirty.mcap"), "--out", str(tmp_path / "o.npz")]) == 1
     err = capsys.readouterr().err
     assert "thirty.mcap: metadata record 'b2h' key 'fps' must be a number" in err and "Traceback" not in err
+
+
+def test_a_file_that_is_not_mcap_is_named_in_words(tmp_path):
+    """An empty file, another kind of file named .mcap and a cut-off magic get a sentence (they got the mcap
+    reader's own 'EndOfFile: ' and 'unpack requires a buffer of 8 bytes')."""
+    cases = {b"": "an empty file, not an MCAP recording", b"hello\n": "not an MCAP file (it starts with b'hello\\n'",
+             b"\x89MCA": "a truncated MCAP file (4 bytes, not even its magic)"}
+    for k, (data, words) in enumerate(cases.items()):
+        f = tmp_path / f"f{k}.mcap"
+        f.write_bytes(data)
+        with pytest.raises(ClipFormatError) as e:
+            read_motion(f)
+        assert str(e.value).startswith(f"{f}: ") and words in str(e.value), str(e.value)

@@ -253,6 +253,7 @@ def read_mcap_motion(path: str | Path, *, partial: bool = False) -> Clip:
     """
     path = Path(path)
     make_reader, DecoderFactory = _mcap_reader()
+    _check_mcap_magic(path)
     try:
         with path.open("rb") as f:
             reader = make_reader(f)
@@ -298,6 +299,27 @@ def truncation_warning(path: str | Path, clip: Clip) -> str | None:
     if not note or Path(path).suffix.lower() != ".mcap":
         return None
     return f"warning: {path}: a truncated or damaged MCAP recording, {clip.n_frames} poses recovered: {note}"
+
+
+#: the first bytes of every MCAP file (the specification's magic: 0x89, "MCAP", the major version "0", CR, LF)
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def _check_mcap_magic(path: Path) -> None:
+    """ClipFormatError, in words, for a file that is not MCAP at all (empty, or another kind of file named
+    ``.mcap``), before the mcap reader's own errors (``EndOfFile``, ``unpack requires a buffer``)."""
+    try:
+        with path.open("rb") as f:
+            head = f.read(len(MCAP_MAGIC))
+    except OSError:
+        return  # a missing file or a folder: the reader's path below names it
+    if not head:
+        raise ClipFormatError(f"{path}: an empty file, not an MCAP recording")
+    if head != MCAP_MAGIC[: len(head)]:
+        raise ClipFormatError(f"{path}: not an MCAP file (it starts with {head!r}, an MCAP file with "
+                              f"{MCAP_MAGIC!r})")  # fmt: skip
+    if len(head) < len(MCAP_MAGIC):
+        raise ClipFormatError(f"{path}: a truncated MCAP file ({len(head)} bytes, not even its magic)")
 
 
 def _metadata_fps(path: Path, value: Any) -> float:
