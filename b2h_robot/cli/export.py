@@ -48,6 +48,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "choose it with benchmarks/stream_window.py; works on an .onnx file with --out too")
 
 
+def check_onnx_out(path: Path, what: str = "--out") -> None:
+    """Refuse, naming ``what``, an output path whose name does not end in ``.onnx`` (any case): the command writes an
+    ONNX model, and a name like ``clip.npz`` or ``notes.txt`` is most likely another file given by mistake.  A folder
+    is left to :func:`~b2h_robot.common.paths.check_output_path`, which names it as one."""
+    if not path.is_dir() and path.suffix.lower() != ".onnx":
+        raise ValueError(f"{what} {path}: not an .onnx file name (the command writes an ONNX model); "
+                         "give a path ending in .onnx")
+
+
 #: What every ``b2h-robot eval --json`` report holds (b2h_robot.evaluate.report.EvalReport.to_dict and cli/eval.py),
 #: with the JSON type each must have: a file without one of them is not an evaluation.
 EVAL_JSON_KEYS: dict[str, tuple[tuple[type, ...], str]] = {

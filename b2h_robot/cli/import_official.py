@@ -37,13 +37,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from b2h_robot.common.paths import output_file
+    from b2h_robot.cli.export import check_onnx_out
+    from b2h_robot.common.paths import output_file, refuse_overwriting_inputs
     from b2h_robot.train import require_torch
 
     require_torch()
     from b2h_robot.train.official import check_fps, import_official
 
     fps = check_fps(args.fps, "--fps")  # the options first, before the checkpoint is read
+    refuse_overwriting_inputs([("--out", args.out)], [("the checkpoint", args.checkpoint),
+                                                      ("--preprocess", args.preprocess)])
+    check_onnx_out(args.out)
     with output_file(args.out, "--out") as out:  # its folder made if need be: removed again if the import fails
         path = import_official(args.checkpoint, args.preprocess, out, fps=fps)
     print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)", file=sys.stderr)

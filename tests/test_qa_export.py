@@ -1,0 +1,54 @@
+"""QA findings on ``export``, ``import-official`` and ``bench``: output paths that must be ONNX files and never one of
+the command's inputs, ``--scores-only`` that merges into (and checks) the model it updates, an ONNX model given where
+a checkpoint is expected, and ``bench --variants`` that leaves nothing behind."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+from b2h_robot.cli.main import main
+
+torch = pytest.importorskip("torch", reason="export and import-official need the train extra (torch)")
+
+SMALL_MODEL = Path(__file__).resolve().parents[1] / "models" / "b2h_small.onnx"
+needs_model = pytest.mark.skipif(not SMALL_MODEL.is_file(), reason=f"{SMALL_MODEL} not found")
+
+
+def _error_line(capsys, cmd: str) -> str:
+    err = capsys.readouterr().err
+    assert "Traceback" not in err, err
+    lines = [ln for ln in err.strip().splitlines() if not ln.startswith("  (B2H_TRACEBACK")]
+    assert len(lines) == 1, err
+    assert lines[0].startswith(f"b2h-robot {cmd}: "), err
+    return lines[0]
+
+
+# -- 1. import-official --out ---------------------------------------------------------------------------------
+
+
+def test_import_official_out_must_be_onnx_and_not_an_input(tmp_path, capsys):
+    ck, pre = tmp_path / "off2.pth", tmp_path / "pre2.npz"
+    ck.write_bytes(b"checkpoint bytes")  # never read: the output path is checked first
+    pre.write_bytes(b"statistics bytes")
+    cases = [
+        (ck, "is the checkpoint"),
+        (pre, "is --preprocess"),
+        (tmp_path / "i1.txt", "not an .onnx file name"),
+        (tmp_path / "model.onnx.bak", "not an .onnx file name"),
+    ]
+    for out, words in cases:
+        argv = ["import-official", str(ck), "--preprocess", str(pre), "--out", str(out)]
+        assert main(argv) == 2, out
+        line = _error_line(capsys, "import-official")
+        assert "--out" in line and str(out) in line and words in line, line
+    assert ck.read_bytes() == b"checkpoint bytes" and pre.read_bytes() == b"statistics bytes"
+    assert not (tmp_path / "i1.txt").exists()
+    # an .onnx name of any case that is the checkpoint itself (a link to it) is refused too
+    onnx_link = tmp_path / "ck.ONNX"
+    os.symlink(ck, onnx_link)
+    assert main(["import-official", str(ck), "--preprocess", str(pre), "--out", str(onnx_link)]) == 2
+    assert "is the checkpoint" in _error_line(capsys, "import-official")
+    assert ck.read_bytes() == b"checkpoint bytes"
