@@ -305,6 +305,12 @@ def test_calibration_file_errors_name_the_field(tmp_path):
     p.write_text('{"format": "other"}')
     with pytest.raises(ValueError, match="format"):
         VmcCalibration.load(p)
+    (tmp_path / "d").mkdir()  # a folder and a binary file: a sentence naming them, not a bare [Errno 21] / codec error
+    with pytest.raises(ValueError, match=r"d: a folder, expected a calibration file \(\.json\)"):
+        VmcCalibration.load(tmp_path / "d")
+    (tmp_path / "b.json").write_bytes(b"\xff\xfe\x00binary")
+    with pytest.raises(ValueError, match=r"b\.json: not a calibration file \(not text"):
+        VmcCalibration.load(tmp_path / "b.json")
 
 
 def test_osc_decoder_rejects_and_accepts():

@@ -207,6 +207,12 @@ class VmcCalibration:
             raw = json.loads(path.read_text())
         except FileNotFoundError:
             raise ValueError(f"{path}: calibration file not found") from None
+        except IsADirectoryError:
+            raise ValueError(f"{path}: a folder, expected a calibration file (.json)") from None
+        except UnicodeDecodeError:
+            raise ValueError(f"{path}: not a calibration file (not text; a calibration is JSON)") from None
+        except OSError as e:
+            raise ValueError(f"{path}: cannot read the calibration ({e.strerror or e})") from None
         except json.JSONDecodeError as e:
             raise ValueError(f"{path}: calibration is not valid JSON ({e})") from None
         if not isinstance(raw, dict) or raw.get("format") != CALIBRATION_FORMAT:
