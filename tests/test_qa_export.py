@@ -52,3 +52,39 @@ def test_import_official_out_must_be_onnx_and_not_an_input(tmp_path, capsys):
     assert main(["import-official", str(ck), "--preprocess", str(pre), "--out", str(onnx_link)]) == 2
     assert "is the checkpoint" in _error_line(capsys, "import-official")
     assert ck.read_bytes() == b"checkpoint bytes"
+
+
+# -- 2. export --out ------------------------------------------------------------------------------------------
+
+
+def test_export_out_must_be_onnx_and_not_an_input(tmp_path, capsys):
+    model = tmp_path / "m4.onnx"
+    model.write_bytes(b"model bytes")  # never read: --out is checked first
+    ck = tmp_path / "best.pt"
+    ck.write_bytes(b"checkpoint bytes")
+    victim = tmp_path / "victim.npz"
+    victim.write_bytes(b"clip bytes")
+    clips_onnx = tmp_path / "clips.onnx"  # an input with an .onnx name is still an input
+    clips_onnx.write_bytes(b"clip bytes")
+    ev = tmp_path / "ev.json"
+    ev.write_text("{}")
+    cases = [
+        ([str(model), "--fp16-weights", "--out", str(victim)], "not an .onnx file name"),
+        ([str(model), "--ood-data", str(victim), "--out", str(victim)], "is --ood-data"),
+        ([str(model), "--ood-data", str(tmp_path / "x.npz"), str(clips_onnx), "--out", str(clips_onnx)],
+         "is --ood-data"),
+        ([str(model), "--scores-only", "--scores", str(ev), "--out", str(tmp_path / "x.txt")],
+         "not an .onnx file name"),
+        ([str(model), "--scores-only", "--scores", str(ev), "--out", str(ev)], "is --scores"),
+        ([str(model), "--fp16-weights", "--out", str(model)], "is the model"),
+        ([str(model), "--stream-window", "32", "--out", str(tmp_path / "." / "m4.onnx")], "is the model"),
+        ([str(ck), "--out", str(ck)], "is the checkpoint"),
+        ([str(ck), "--out", str(tmp_path / "b2h.ONNX.npz")], "not an .onnx file name"),
+    ]
+    for argv, words in cases:
+        assert main(["export", *argv]) == 2, argv
+        line = _error_line(capsys, "export")
+        assert "--out" in line and words in line, (argv, line)
+    assert model.read_bytes() == b"model bytes" and ck.read_bytes() == b"checkpoint bytes"
+    assert victim.read_bytes() == b"clip bytes" and clips_onnx.read_bytes() == b"clip bytes"
+    assert ev.read_text() == "{}" and not (tmp_path / "x.txt").exists()

@@ -112,6 +112,31 @@ def _load_scores(paths: list[Path]) -> dict:
     return out
 
 
+def _is_onnx(path: Path) -> bool:
+    """Whether ``path`` names an ONNX model rather than a training checkpoint."""
+    return path.suffix.lower() == ".onnx"
+
+
+def _check_out(args: argparse.Namespace) -> None:
+    """``--out``, before anything is read: an .onnx file name that is none of the files the command reads (the
+    checkpoint or model, a --scores JSON, an --ood-data clip).  The model itself only where the command updates
+    its metadata (``--scores-only``; ``--ood-data`` on an .onnx file), which is done in place when --out is not
+    given: naming the model there is the same update."""
+    from b2h_robot.common.paths import refuse_overwriting_inputs
+
+    if args.out is None:
+        return
+    onnx_in = _is_onnx(args.checkpoint)
+    in_place = args.scores_only or (bool(args.ood_data) and onnx_in)
+    inputs: list[tuple[str, str | Path]] = []
+    if not in_place:
+        inputs.append(("the model" if onnx_in else "the checkpoint", args.checkpoint))
+    inputs += [("--scores", p) for p in args.scores]
+    inputs += [("--ood-data", p) for p in args.ood_data or ()]  # the paths as given; the clips a folder holds are
+    refuse_overwriting_inputs([("--out", args.out)], inputs)  # motion files (.npz, .bvh, .npy), never an .onnx
+    check_onnx_out(args.out)
+
+
 def run(args: argparse.Namespace) -> int:
     from b2h_robot.train import require_torch
 
@@ -124,6 +149,7 @@ def run(args: argparse.Namespace) -> int:
         update_ood_stats,
     )
 
+    _check_out(args)
     scores = _load_scores(args.scores) if args.scores else None
     if args.scores_only:
         if scores is None:
@@ -131,11 +157,11 @@ def run(args: argparse.Namespace) -> int:
         path = update_eval_scores(args.checkpoint, scores, args.out)
         print(f"wrote scores into {path}", file=sys.stderr)
         return 0
-    if args.ood_data and args.checkpoint.suffix == ".onnx":
+    if args.ood_data and _is_onnx(args.checkpoint):
         path = update_ood_stats(args.checkpoint, args.ood_data, args.out)
         print(f"wrote b2h.ood statistics into {path}", file=sys.stderr)
         return 0
-    if args.out is not None and (args.fp16_weights or args.stream_window) and args.checkpoint.suffix == ".onnx":
+    if args.out is not None and (args.fp16_weights or args.stream_window) and _is_onnx(args.checkpoint):
         path = fp16_weights_copy(args.checkpoint, args.out) if args.fp16_weights else args.checkpoint
         if args.stream_window:
             path = dynamic_time_copy(path, args.out, args.stream_window)
