@@ -14,7 +14,9 @@ the canonical SMPL-X T-pose skeleton (BVH: through forward kinematics, with a jo
 from the joint names: zeggs, genea, smplx) and write a clip .npz.
 
 OUT is a clip file when there is one input (a .npz path; .npz is added to a name without a suffix, and
-another suffix is refused), otherwise a folder (inputs keep their stem: a.bvh -> OUT/a.npz).
+another suffix is refused), otherwise a folder (inputs keep their stem: a.bvh -> OUT/a.npz; a second
+input of the same stem -> OUT/a_2.npz). An output that would replace one of the inputs (a folder converted
+into itself that holds .npz clips, OUT/take.npz beside the input take.npz) is refused before anything is written.
 Folders given as inputs are searched for .bvh / .npz files (a Body2Hands folder holding
 full_bodies2.npy is read as one clip). Every bad file is reported with the reason (file and line or
 key) and the others are still converted; the exit status is 1 if any failed. A truncated or damaged
@@ -69,8 +71,28 @@ def _expand(inputs: list[str]) -> list[Path]:
     return out
 
 
+def _targets(files: list[Path], out: Path, single: bool) -> list[Path]:
+    """The clip file each input is written to, planned before any is written: ``out`` itself for a single input
+    (``.npz`` added to a name without a suffix), otherwise ``out/<stem>.npz``,
+    ``<stem>_2``, ``<stem>_3`` ... for inputs of the same stem."""
+    if single:
+        return [out if out.suffix == ".npz" else out.with_name(out.name + ".npz")]
+    used: set[str] = set()
+    targets = []
+    for f in files:
+        stem = f.name if f.is_dir() else f.stem
+        name = stem
+        k = 1
+        while name in used:
+            k += 1
+            name = f"{stem}_{k}"
+        used.add(name)
+        targets.append(out / f"{name}.npz")
+    return targets
+
+
 def run(args: argparse.Namespace) -> int:
-    from b2h_robot.common.paths import check_named_path
+    from b2h_robot.common.paths import check_named_path, refuse_overwriting_inputs
     from b2h_robot.formats.clip import ClipFormatError, fps_problem, save_clip
     from b2h_robot.formats.joint_maps import get_joint_map
     from b2h_robot.formats.reader import read_motion
@@ -103,12 +125,17 @@ def run(args: argparse.Namespace) -> int:
     if not single:
         if (out.exists() and not out.is_dir()) or (not out.exists() and out.suffix.lower() == ".npz"):
             raise ValueError(f"--out {out}: {len(files)} inputs need an output folder, not a file")
+    targets = _targets(files, out, single)
+    # no output may be one of the inputs (the same file by any spelling or link): it would be replaced before it
+    # is read (an input folder that already holds a clip of the same stem, a folder converted into itself)
+    refuse_overwriting_inputs([("--out", t) for t in targets], [("an input", f) for f in files])
+    if not single:
         out.mkdir(parents=True, exist_ok=True)
     failures: list[tuple[Path, str]] = []
     written = 0
-    used: set[str] = set()
-    it = progress(files, total=len(files), desc="convert", disable=args.quiet or len(files) < 2)
-    for f in it:
+    it = progress(list(zip(files, targets, strict=True)), total=len(files), desc="convert",
+                  disable=args.quiet or len(files) < 2)
+    for f, target in it:
         try:
             clip = read_motion(f, jm, partial=args.partial)
             warning = truncation_warning(f, clip)
@@ -116,17 +143,6 @@ def run(args: argparse.Namespace) -> int:
                 print(warning, file=sys.stderr)
             if clip.n_frames == 0:
                 raise ClipFormatError(f"{f}: no frames")
-            if single:
-                target = out
-            else:
-                stem = f.name if f.is_dir() else f.stem
-                name = stem
-                k = 1
-                while name in used:
-                    k += 1
-                    name = f"{stem}_{k}"
-                used.add(name)
-                target = out / f"{name}.npz"
             dest = save_clip(clip, target)
             written += 1
             if not args.quiet and len(files) < 2:

@@ -1,0 +1,84 @@
+"""QA findings in ``convert`` and ``synth``: outputs that would replace an input, empty input paths, an upper-case
+``.NPZ`` suffix; synth into a folder that holds other files or an older corpus, bounds on its sizes, and no
+temporary file left when it is stopped."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from b2h_robot.cli.main import main
+from b2h_robot.formats.bvh import write_bvh
+from b2h_robot.formats.clip import Clip, load_clip, save_clip
+
+
+def _clip(path: Path, frames: int = 90) -> Path:
+    t = np.arange(frames) / 30.0
+    arms = np.zeros((frames, 6, 3))
+    arms[:, 2, 2] = -1.0 + 0.3 * np.sin(t)
+    return save_clip(Clip(fps=30.0, arms=arms, hands=np.zeros((frames, 2, 16, 3))), path)
+
+
+def _bvh(path: Path) -> Path:
+    from dataset_trees import bvh_source
+
+    write_bvh(path, bvh_source("zeggs", frames=60))
+    return path
+
+
+def _tree(folder: Path) -> dict[str, bytes]:
+    return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+# --- convert: an output that is one of the inputs -------------------------------------------------------------
+
+
+def test_convert_refuses_an_output_that_is_one_of_its_inputs(tmp_path, capsys):
+    cvb = tmp_path / "cvb"
+    cvb.mkdir()
+    _bvh(cvb / "take.bvh")
+    _clip(cvb / "take.npz", frames=360)
+    before = _tree(cvb)
+    assert main(["convert", str(cvb / "take.bvh"), str(cvb / "take.npz"), "--out", str(cvb)]) == 2
+    err = capsys.readouterr().err
+    assert f"--out: {cvb / 'take.npz'} is an input ({cvb / 'take.npz'})" in err and "Traceback" not in err
+    assert _tree(cvb) == before  # nothing converted, the user's clip untouched
+    assert load_clip(cvb / "take.npz").n_frames == 360
+    # a folder converted into itself: the same
+    assert main(["convert", str(cvb), "--out", str(cvb)]) == 2
+    assert "is an input" in capsys.readouterr().err and _tree(cvb) == before
+    # a single input converted onto itself, by another spelling
+    assert main(["convert", str(cvb / "take.npz"), "--out", str(cvb / "." / "take.npz")]) == 2
+    assert "is an input" in capsys.readouterr().err and _tree(cvb) == before
+
+
+def test_convert_refuses_a_duplicate_stem_output_that_is_an_input(tmp_path, capsys):
+    """The planned names (a second ``take`` becomes ``take_2``) are checked too, before anything is written."""
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir()
+    b.mkdir()
+    _clip(a / "take.npz")
+    _clip(b / "take.npz")
+    out = tmp_path / "out"
+    out.mkdir()
+    _clip(out / "take_2.npz", frames=120)
+    before = _tree(out)
+    assert main(["convert", str(a / "take.npz"), str(b / "take.npz"), str(out / "take_2.npz"), "--out",
+                 str(out)]) == 2  # fmt: skip
+    err = capsys.readouterr().err
+    assert f"{out / 'take_2.npz'} is an input" in err
+    assert _tree(out) == before
+    # without the clash: take, take_2 as before
+    assert main(["convert", str(a / "take.npz"), str(b / "take.npz"), "--out", str(tmp_path / "o2"), "--quiet"]) == 0
+    assert sorted(p.name for p in (tmp_path / "o2").iterdir()) == ["take.npz", "take_2.npz"]
+
+
+def test_convert_refusing_leaves_no_output_folder(tmp_path, capsys):
+    src = tmp_path / "src"
+    src.mkdir()
+    _clip(src / "a.npz")
+    _clip(src / "b.npz")
+    assert main(["convert", str(src), "--out", str(src)]) == 2
+    capsys.readouterr()
+    assert sorted(p.name for p in src.iterdir()) == ["a.npz", "b.npz"]
