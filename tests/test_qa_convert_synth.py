@@ -7,6 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from b2h_robot.cli.main import main
 from b2h_robot.formats.bvh import write_bvh
@@ -82,3 +83,18 @@ def test_convert_refusing_leaves_no_output_folder(tmp_path, capsys):
     assert main(["convert", str(src), "--out", str(src)]) == 2
     capsys.readouterr()
     assert sorted(p.name for p in src.iterdir()) == ["a.npz", "b.npz"]
+
+
+# --- convert: empty input paths ----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("blank", ["", "  "])
+def test_convert_refuses_an_empty_input_path(tmp_path, capsys, monkeypatch, blank):
+    monkeypatch.chdir(tmp_path)
+    _clip(tmp_path / "here.npz")
+    assert main(["convert", blank, "--out", "x.npz"]) == 2
+    err = capsys.readouterr().err
+    assert f"IN {blank!r}: an empty path names no motion file or folder" in err
+    assert main(["convert", str(tmp_path / "here.npz"), blank, "--out", "outdir"]) == 2
+    assert f"IN {blank!r}" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["here.npz"]

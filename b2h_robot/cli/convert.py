@@ -102,6 +102,10 @@ def run(args: argparse.Namespace) -> int:
     # a wrong value, a joint map or dataset root that cannot be read (a ClipFormatError), an --out that does not fit
     # the inputs: a ValueError, which b2h_robot.cli.main reports in one line, exit 2
     check_named_path(args.out, "--out", "file or folder")  # "" would write into the current folder
+    for s in args.inputs:  # "" would be read as the current folder (Path("") is ".")
+        if not s.strip():
+            raise ValueError(f"IN {s!r}: an empty path names no motion file or folder (it would read the current "
+                             "folder); give the file or folder to convert")
     fps_wrong = None if args.fps is None else fps_problem(args.fps)
     if fps_wrong is not None:
         raise ValueError(f"--fps {fps_wrong}")
