@@ -169,6 +169,16 @@ class MujocoSink(Sink):
             raise RuntimeError(f"{self.name}: set_rate({r:g}) after open() (the sim runs at {self.rate_hz:g} Hz)")
         self.rate_hz = r
 
+    def output_paths(self) -> list[tuple[str, Path]]:
+        """The video file and the PNG folder this sink writes, ``(what, path)``: checked against the run's inputs and
+        other outputs."""
+        out = []
+        if self.render_path is not None:
+            out.append((f"{self.name}: option render", self.render_path))
+        if self.frames_dir is not None:
+            out.append((f"{self.name}: option frames", self.frames_dir))
+        return out
+
     def open(self) -> None:
         if self.scene is not None:
             return

@@ -58,6 +58,10 @@ class RecordSink(Sink):
         """The node's tick rate, stored as the clip's ``fps``."""
         self.fps = float(rate_hz)
 
+    def output_paths(self) -> list[tuple[str, Path]]:
+        """The files this sink writes, ``(what, path)``: checked against the run's inputs and other outputs."""
+        return [(self.name, self.path)]
+
     def open(self) -> None:
         self._made.check_output_path(self.path, self.name)  # refused now, not when the session's frames are saved
 

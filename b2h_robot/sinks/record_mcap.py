@@ -86,6 +86,10 @@ class McapRecordSink(Sink):
         """The node hands over its ``metrics_dict`` so they go into the recording once a second and at the end."""
         self._node_metrics = fn
 
+    def output_paths(self) -> list[tuple[str, Path]]:
+        """The files this sink writes, ``(what, path)``: checked against the run's inputs and other outputs."""
+        return [(self.name, self.path)]
+
     def open(self) -> None:
         """Checks the libraries and the path now; the file is created at the first frame, so that a run refused as
         it opens (a port taken, a bus unplugged) leaves a recording already at the path as it was."""

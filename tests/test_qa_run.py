@@ -1,0 +1,72 @@
+"""QA findings on ``run``, its sinks, ``hw`` and the model metadata: each refused at start with one line naming the
+option and the value, or made to work."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from b2h_robot.cli.main import main
+from b2h_robot.formats.clip import Clip, save_clip
+
+
+def _clip(tmp_path: Path, name: str = "in.npz") -> Path:
+    t = np.arange(60) / 30.0
+    arms = np.zeros((60, 6, 3))
+    arms[:, 2, 2] = -1.0 + 0.3 * np.sin(t)
+    return save_clip(Clip(fps=30.0, arms=arms, hands=np.zeros((60, 2, 16, 3))), tmp_path / name)
+
+
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+# ------------------------------------------------------------------ run: outputs against inputs and each other
+
+
+def test_run_refuses_outputs_that_overwrite_its_input_or_each_other(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    clip = _clip(tmp_path, "victim.npz")
+    before = _digest(clip)
+    src = ["--source", "replay:victim.npz?speed=0", "--duration", "1", "--log-level", "error"]
+    cfg = tmp_path / "node.toml"
+    cfg.write_text('[source]\nuri = "replay:victim.npz?speed=0"\n')
+    cases = [
+        (["--sink", "record:victim.npz"], "record:victim.npz: victim.npz is the replay source's file"),
+        (["--sink", "record:./sub/../victim.npz"], "the replay source's file"),  # another spelling
+        (["--metrics-out", "victim.npz"], "--metrics-out: victim.npz is the replay source's file"),
+        (["--profile", "victim.npz"], "--profile: victim.npz is the replay source's file"),
+        (["--sink", "record:dupm.npz", "--metrics-out", "dupm.npz"], "--metrics-out: dupm.npz is also record:dupm"),
+        (["--sink", "record:dupp.npz", "--profile", "dupp.npz"], "--profile: dupp.npz is also record:dupp.npz"),
+        (["--metrics-out", "same.json", "--profile", "same.json"], "--profile: same.json is also --metrics-out"),
+        (["--sink", "record:a.npz", "--sink", f"record:{tmp_path}/a.npz"], "a.npz is also record:a.npz's file"),
+        (["--config", str(cfg), "--metrics-out", str(cfg)], "is the config file"),
+        (["--model", "small", "--metrics-out", str(tmp_path / "m.json"), "--profile",
+          str(Path(__file__).resolve().parents[1] / "models" / "b2h_small.onnx")], "is the model"),
+    ]  # fmt: skip
+    for extra, words in cases:
+        capsys.readouterr()
+        assert main(["run", *src, *extra]) == 2, extra
+        err = capsys.readouterr().err
+        assert words in err, (extra, err)
+        assert err.startswith("b2h-robot run: ") and "Traceback" not in err
+    assert _digest(clip) == before  # the input is as it was
+    for name in ("dupm.npz", "dupp.npz", "same.json", "a.npz", "m.json"):
+        assert not (tmp_path / name).exists(), name  # refused before anything was written
+    assert "uri" in cfg.read_text()
+
+
+def test_run_refuses_a_video_over_a_recording_and_a_calibration_over_the_metrics(tmp_path, capsys, monkeypatch):
+    pytest.importorskip("mujoco")
+    monkeypatch.chdir(tmp_path)
+    _clip(tmp_path)
+    assert main(["run", "--source", "replay:in.npz?speed=0", "--duration", "1", "--log-level", "error",
+                 "--sink", "mujoco:leap_right?render=v.mp4", "--metrics-out", "v.mp4"]) == 2  # fmt: skip
+    assert "--metrics-out: v.mp4 is also mujoco:leap_right: option render's file" in capsys.readouterr().err
+    assert main(["run", "--source", "vmc://127.0.0.1:0?calibration_out=c.toml", "--duration", "1",
+                 "--metrics-out", "c.toml"]) == 2  # fmt: skip
+    assert "--metrics-out: c.toml is also vmc://127.0.0.1:0: option calibration_out's file" in capsys.readouterr().err
+    assert not (tmp_path / "v.mp4").exists() and not (tmp_path / "c.toml").exists()
