@@ -98,3 +98,23 @@ def test_convert_refuses_an_empty_input_path(tmp_path, capsys, monkeypatch, blan
     assert main(["convert", str(tmp_path / "here.npz"), blank, "--out", "outdir"]) == 2
     assert f"IN {blank!r}" in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["here.npz"]
+
+
+# --- convert: an upper-case suffix ---------------------------------------------------------------------------------
+
+
+def test_convert_keeps_an_upper_case_npz_suffix(tmp_path, capsys):
+    src = _clip(tmp_path / "in.npz")
+    assert main(["convert", str(src), "--out", str(tmp_path / "ZUP.NPZ")]) == 0
+    assert f"-> {tmp_path / 'ZUP.NPZ'} (" in capsys.readouterr().out
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ZUP.NPZ", "in.npz"]
+    assert load_clip(tmp_path / "ZUP.NPZ").n_frames == 90
+    assert main(["convert", str(src), "--out", str(tmp_path / "plain")]) == 0  # no suffix: .npz added, as before
+    assert (tmp_path / "plain.npz").is_file()
+
+
+def test_save_clip_keeps_any_case_of_npz(tmp_path):
+    assert _clip(tmp_path / "A.Npz") == tmp_path / "A.Npz"
+    assert _clip(tmp_path / "b") == tmp_path / "b.npz"
+    assert _clip(tmp_path / "c.v2") == tmp_path / "c.v2.npz"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["A.Npz", "b.npz", "c.v2.npz"]

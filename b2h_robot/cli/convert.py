@@ -13,8 +13,8 @@ Read each input with the reader its extension and contents call for, re-express 
 the canonical SMPL-X T-pose skeleton (BVH: through forward kinematics, with a joint map detected
 from the joint names: zeggs, genea, smplx) and write a clip .npz.
 
-OUT is a clip file when there is one input (a .npz path; .npz is added to a name without a suffix, and
-another suffix is refused), otherwise a folder (inputs keep their stem: a.bvh -> OUT/a.npz; a second
+OUT is a clip file when there is one input (a .npz path, any case; .npz is added to a name without a suffix,
+and another suffix is refused), otherwise a folder (inputs keep their stem: a.bvh -> OUT/a.npz; a second
 input of the same stem -> OUT/a_2.npz). An output that would replace one of the inputs (a folder converted
 into itself that holds .npz clips, OUT/take.npz beside the input take.npz) is refused before anything is written.
 Folders given as inputs are searched for .bvh / .npz files (a Body2Hands folder holding
@@ -73,10 +73,10 @@ def _expand(inputs: list[str]) -> list[Path]:
 
 def _targets(files: list[Path], out: Path, single: bool) -> list[Path]:
     """The clip file each input is written to, planned before any is written: ``out`` itself for a single input
-    (``.npz`` added to a name without a suffix), otherwise ``out/<stem>.npz``,
+    (``.npz`` added to a name without a suffix; a ``.NPZ`` suffix kept as given), otherwise ``out/<stem>.npz``,
     ``<stem>_2``, ``<stem>_3`` ... for inputs of the same stem."""
     if single:
-        return [out if out.suffix == ".npz" else out.with_name(out.name + ".npz")]
+        return [out if out.suffix.lower() == ".npz" else out.with_name(out.name + ".npz")]
     used: set[str] = set()
     targets = []
     for f in files:

@@ -109,10 +109,11 @@ def check_fps(value: Any, where: str, field: str = "key 'fps'") -> float:
 
 
 def save_clip(clip: Clip, path: str | Path) -> Path:
-    """Write ``clip`` to ``path`` (``.npz`` added if missing); returns the path written."""
+    """Write ``clip`` to ``path`` (``.npz`` added if missing; ``.NPZ``, any case, is kept as given); returns the
+    path written."""
     clip.validate(str(path))
     path = Path(path)
-    if path.suffix != ".npz":
+    if path.suffix.lower() != ".npz":
         path = path.with_suffix(path.suffix + ".npz") if path.suffix else path.with_suffix(".npz")
     path.parent.mkdir(parents=True, exist_ok=True)
     meta = dict(clip.meta)
