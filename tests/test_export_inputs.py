@@ -147,5 +147,5 @@ def test_an_eval_json_is_written_into_the_model(tmp_path, capsys):
     (tmp_path / "heldout.json").write_text(json.dumps(_eval_json(label="real", extra_key="dropped")))
     assert main(["export", "--scores-only", str(model), "--scores", str(tmp_path / "heldout.json")]) == 0
     scores = HandGenerator(model).metadata["b2h.eval"]
-    assert list(scores) == ["real"] and scores["real"]["model_mm"] == 21.5 and scores["real"]["frames"] == 900
+    assert "real" in scores and scores["real"]["model_mm"] == 21.5 and scores["real"]["frames"] == 900
     assert scores["real"]["model_vs_median_ratio"] == 0.86 and "extra_key" not in scores["real"]

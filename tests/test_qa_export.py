@@ -4,7 +4,9 @@ a checkpoint is expected, and ``bench --variants`` that leaves nothing behind.""
 
 from __future__ import annotations
 
+import json
 import os
+import shutil
 from pathlib import Path
 
 import pytest
@@ -88,3 +90,38 @@ def test_export_out_must_be_onnx_and_not_an_input(tmp_path, capsys):
     assert model.read_bytes() == b"model bytes" and ck.read_bytes() == b"checkpoint bytes"
     assert victim.read_bytes() == b"clip bytes" and clips_onnx.read_bytes() == b"clip bytes"
     assert ev.read_text() == "{}" and not (tmp_path / "x.txt").exists()
+
+
+# -- 3. --scores-only merges ----------------------------------------------------------------------------------
+
+
+def _eval_json(**over) -> dict:
+    d = {"model_mm": 21.5, "median_mm": 25.0, "frames": 900, "clips": [], "model": "m.onnx", "data": ["clips/"],
+         "metric": "mean 42-keypoint error", "targets": {"planned": {"model_mm": 5.0}}}
+    return d | over
+
+
+@needs_model
+def test_scores_only_keeps_the_scores_already_in_the_model(tmp_path, capsys):
+    from b2h_robot.model import HandGenerator
+
+    model = Path(shutil.copy(SMALL_MODEL, tmp_path / "m.onnx"))
+    before = HandGenerator(model).metadata["b2h.eval"]
+    assert {"heldout_procedural", "real_clips"} <= set(before)
+    (tmp_path / "ev.json").write_text(json.dumps(_eval_json(label="qa")))
+    assert main(["export", "--scores-only", str(model), "--scores", str(tmp_path / "ev.json")]) == 0
+    err = capsys.readouterr().err
+    assert "replaced" not in err, err
+    after = HandGenerator(model).metadata["b2h.eval"]
+    assert set(after) == set(before) | {"qa"}
+    assert all(after[k] == before[k] for k in before)
+    assert after["qa"]["model_mm"] == 21.5 and after["qa"]["targets"] == {"planned": {"model_mm": 5.0}}
+    # a label given again replaces that entry only, and says so; an explicit --out naming the model is in place
+    (tmp_path / "real_clips.json").write_text(json.dumps(_eval_json(model_mm=9.5)))
+    argv = ["export", "--scores-only", str(model), "--scores", str(tmp_path / "real_clips.json"), "--out", str(model)]
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert "replaced for 'real_clips'" in err and "2 other entries kept" in err, err
+    again = HandGenerator(model).metadata["b2h.eval"]
+    assert set(again) == set(after) and again["real_clips"]["model_mm"] == 9.5
+    assert again["heldout_procedural"] == before["heldout_procedural"] and again["qa"] == after["qa"]

@@ -16,7 +16,8 @@ DESCRIPTION = """Export OUT/best.pt (or any Trainer checkpoint) to ONNX for the 
 The graph takes raw 6D arms (B, 64, 36) and returns raw 6D hands (B, 64, 192); the training-set
 standardisation is inside.  Metadata: joint layout version, fps, window length, input/output
 layout, the training data description and, with --scores, evaluation scores (the JSON printed by
-`b2h-robot eval --json`).  --scores-only writes scores into an existing ONNX file instead.
+`b2h-robot eval --json`).  --scores-only adds scores to an existing ONNX file's b2h.eval instead
+(in place, or into --out): the evaluations already there are kept, one of the same label replaced.
 
 The out-of-distribution statistics of the training windows (b2h.ood, the runtime's "no harm when
 unsure" prior, docs/node.md) come from the checkpoint (the trainer stores them).  For a checkpoint
@@ -37,7 +38,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=named_path_arg("file"), help="ONNX file to write")
     p.add_argument("--scores", type=Path, action="append", default=[], metavar="JSON",
                    help="eval JSON to embed (repeatable; each file's 'label' key or file stem names it)")
-    p.add_argument("--scores-only", action="store_true", help="only update the b2h.eval metadata of an ONNX file")
+    p.add_argument("--scores-only", action="store_true",
+                   help="only add the --scores to the b2h.eval metadata of an ONNX file (the evaluations "
+                        "already there kept, one of the same label replaced)")
     p.add_argument("--ood-data", nargs="+", default=None, metavar="PATH",
                    help="training clips to fit the b2h.ood statistics on, when the checkpoint has none "
                         "(with an .onnx file: only write b2h.ood)")
@@ -155,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
         if scores is None:
             raise ValueError("--scores-only needs --scores JSON (the output of `b2h-robot eval --json`)")
         path = update_eval_scores(args.checkpoint, scores, args.out)
-        print(f"wrote scores into {path}", file=sys.stderr)
+        print(f"wrote scores {', '.join(map(repr, scores))} into {path}", file=sys.stderr)
         return 0
     if args.ood_data and _is_onnx(args.checkpoint):
         path = update_ood_stats(args.checkpoint, args.ood_data, args.out)

@@ -122,13 +122,33 @@ def set_metadata(proto: onnx.ModelProto, values: dict[str, str]) -> None:
 
 
 def update_eval_scores(path: str | Path, scores: dict[str, Any], out: str | Path | None = None) -> Path:
-    """Write evaluation scores into an exported model's ``b2h.eval`` metadata (in place by default)."""
+    """Add evaluation scores to an exported model's ``b2h.eval`` metadata (in place by default).
+
+    ``scores``: label -> that evaluation's entry.  What ``b2h.eval`` holds already is kept (the other labels, and
+    anything else in it); an entry of the same label is replaced, and a note on stderr names the replaced labels."""
     import json
 
     proto = onnx.load(str(path))
-    set_metadata(proto, {md.KEY_EVAL: json.dumps(scores, sort_keys=True)})
+    raw = next((p.value for p in proto.metadata_props if p.key == md.KEY_EVAL), "")
+    merged: dict[str, Any] = {}
+    if raw.strip():
+        try:
+            merged = json.loads(raw)
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{path}: its {md.KEY_EVAL} metadata is not JSON ({e.msg}); it would be lost, "
+                             "nothing written") from None
+        if not isinstance(merged, dict):
+            raise ValueError(f"{path}: its {md.KEY_EVAL} metadata is a JSON {type(merged).__name__}, not an object "
+                             "of evaluations by label; nothing written")
+    replaced = [k for k in scores if k in merged]
+    merged.update(scores)
+    set_metadata(proto, {md.KEY_EVAL: json.dumps(merged, sort_keys=True)})
     target = Path(out) if out is not None else Path(path)
     onnx.save(proto, str(target))
+    if replaced:
+        kept = len(merged) - len(scores)
+        print(f"note: {target}: {md.KEY_EVAL} scores replaced for {', '.join(map(repr, replaced))} "
+              f"({kept} other entr{'y' if kept == 1 else 'ies'} kept)", file=sys.stderr)
     return target
 
 
