@@ -70,3 +70,28 @@ def test_run_refuses_a_video_over_a_recording_and_a_calibration_over_the_metrics
                  "--metrics-out", "c.toml"]) == 2  # fmt: skip
     assert "--metrics-out: c.toml is also vmc://127.0.0.1:0: option calibration_out's file" in capsys.readouterr().err
     assert not (tmp_path / "v.mp4").exists() and not (tmp_path / "c.toml").exists()
+
+
+# ------------------------------------------------------------------ hw
+
+
+def test_hw_calibrate_refuses_to_write_over_the_hand_profile_before_the_bus_is_touched(tmp_path, capsys):
+    pytest.importorskip("scservo_sdk", reason="feetech-servo-sdk (the 'feetech' extra) is not installed")
+    import shutil
+
+    from b2h_robot.profiles import load_hand_profile
+    from b2h_robot.testing import virtual_bus_for_profile
+
+    prof = tmp_path / "gripper_sts3215.toml"
+    shutil.copy(load_hand_profile("gripper_sts3215").source_path, prof)
+    before = _digest(prof)
+    with virtual_bus_for_profile("gripper_sts3215") as vb:
+        (tmp_path / "link.toml").symlink_to(prof)
+        for out in (str(prof), f"{tmp_path}/sub/../gripper_sts3215.toml", str(tmp_path / "link.toml")):
+            assert main(["hw", "calibrate", "--port", vb.path, "--hand", str(prof), "--yes", "--range-seconds", "0.1",
+                         "--out", out]) == 2  # fmt: skip
+            err = capsys.readouterr().err
+            assert f"--out: {out} is --hand {prof}'s profile ({prof})" in err and "Traceback" not in err, err
+        assert sum(vb.emulator.stats.instructions.values()) == 0  # not even a ping
+    assert _digest(prof) == before
+    load_hand_profile(str(prof))  # still a hand profile

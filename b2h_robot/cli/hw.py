@@ -342,6 +342,10 @@ def _calibration_out(args, profile, made) -> Path:
     """Where the calibration goes, checked now: a path that cannot be written would lose the recorded range.  The
     folders made for it are noted in ``made`` (a :class:`~b2h_robot.common.paths.CreatedFolders`)."""
     if args.out is not None:  # an empty --out is refused, not taken for the default
+        if args.out.strip():  # never over the profile it reads (the hand would no longer load)
+            from b2h_robot.common.paths import refuse_overwriting_inputs
+
+            refuse_overwriting_inputs([("--out", args.out)], [(f"--hand {args.hand}'s profile", profile.source_path)])
         return made.check_output_path(args.out, "--out")
     return made.check_output_path(calibration_path(profile), f"the calibration file beside {profile.name}'s "
                                                              "profile (give --out FILE)")  # fmt: skip
