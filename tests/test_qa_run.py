@@ -95,3 +95,11 @@ def test_hw_calibrate_refuses_to_write_over_the_hand_profile_before_the_bus_is_t
         assert sum(vb.emulator.stats.instructions.values()) == 0  # not even a ping
     assert _digest(prof) == before
     load_hand_profile(str(prof))  # still a hand profile
+
+
+@pytest.mark.parametrize("action", [["ping"], ["status"], ["scan"], ["calibrate", "--yes"]])
+def test_hw_with_a_simulation_only_hand_says_so(action, capsys):
+    assert main(["hw", *action, "--port", "/dev/ttyNOPE", "--hand", "allegro_right"]) == 2
+    err = capsys.readouterr().err
+    assert "--hand allegro_right: allegro_right is a simulation-only profile (bus.protocol = 'none')" in err, err
+    assert "or --hand PROFILE" not in err and "Traceback" not in err

@@ -86,6 +86,10 @@ def _profile(args):
 
 def _protocol(args, profile) -> str:
     """``--protocol``, else the profile's; a ValueError when neither names one or they disagree."""
+    if profile is not None and profile.bus.protocol not in FAMILIES:  # "none": a hand of the simulator only
+        raise ValueError(f"--hand {args.hand}: {profile.name} is a simulation-only profile (bus.protocol = "
+                         f"{profile.bus.protocol!r}): it has no servo bus to talk to; give a servo hand's profile, or "
+                         f"--protocol ({', '.join(SERVO_PROTOCOLS)}) without --hand")  # fmt: skip
     protocol = args.protocol or (profile.bus.protocol if profile else None)
     if protocol not in FAMILIES:
         raise ValueError(f"give --protocol ({', '.join(SERVO_PROTOCOLS)}) or --hand PROFILE")
