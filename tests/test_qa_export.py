@@ -125,3 +125,49 @@ def test_scores_only_keeps_the_scores_already_in_the_model(tmp_path, capsys):
     again = HandGenerator(model).metadata["b2h.eval"]
     assert set(again) == set(after) and again["real_clips"]["model_mm"] == 9.5
     assert again["heldout_procedural"] == before["heldout_procedural"] and again["qa"] == after["qa"]
+
+
+# -- 4. --scores-only (and the other ONNX operations) on a file that is not a b2h-robot model --------------------
+
+
+def _not_a_generator(path: Path) -> None:
+    import onnx
+    from onnx import TensorProto, helper
+
+    graph = helper.make_graph([helper.make_node("Identity", ["x"], ["y"])], "lin",
+                              [helper.make_tensor_value_info("x", TensorProto.FLOAT, [1])],
+                              [helper.make_tensor_value_info("y", TensorProto.FLOAT, [1])])
+    onnx.save(helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)], ir_version=8), str(path))
+
+
+@needs_model
+def test_onnx_operations_refuse_a_file_that_is_not_a_b2h_model(tmp_path, capsys):
+    import numpy as np
+
+    text = tmp_path / "g.onnx"
+    text.write_text("hello\n")
+    empty = tmp_path / "e.onnx"
+    empty.write_bytes(b"")
+    cut = tmp_path / "t.onnx"
+    cut.write_bytes(SMALL_MODEL.read_bytes()[:300_000])
+    clip = tmp_path / "clip.npz"
+    np.savez(clip, arms=np.zeros((3, 6, 3)))
+    lin = tmp_path / "lin.onnx"
+    _not_a_generator(lin)
+    ev = tmp_path / "ev.json"
+    ev.write_text(json.dumps(_eval_json(label="qa")))
+    cases = [(text, "not a loadable ONNX model"), (empty, "not a loadable ONNX model"),
+             (cut, "not a loadable ONNX model"), (clip, "not a loadable ONNX model"),
+             (lin, "not a b2h-robot generator"), (tmp_path / "nope.onnx", "no such file")]
+    out = tmp_path / "out.onnx"
+    for path, words in cases:
+        before = path.read_bytes() if path.exists() else None
+        for extra in (["--scores-only", "--scores", str(ev)], ["--scores-only", "--scores", str(ev), "--out", str(out)],
+                      ["--fp16-weights", "--out", str(out)], ["--stream-window", "32", "--out", str(out)]):
+            if path == clip and "--scores-only" not in extra:
+                continue  # not an .onnx name: a checkpoint to export (finding 5's tests)
+            assert main(["export", str(path), *extra]) == 2, (path, extra)
+            line = _error_line(capsys, "export")
+            assert str(path) in line and words in line, (path, extra, line)
+            assert not out.exists(), (path, extra)
+            assert (path.read_bytes() if path.exists() else None) == before, (path, extra)

@@ -140,6 +140,17 @@ def _check_out(args: argparse.Namespace) -> None:
     check_onnx_out(args.out)
 
 
+def _check_model(path: Path) -> None:
+    """The ONNX file an operation updates or copies: a b2h-robot generator that opens, checked before anything is
+    written (the one-line errors of :class:`~b2h_robot.model.HandGenerator`: not a loadable ONNX model, not a
+    b2h-robot generator ...).  ``path`` is taken as given (not the name of a shipped model)."""
+    from b2h_robot.model import HandGenerator
+
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such file")
+    HandGenerator(path)
+
+
 def run(args: argparse.Namespace) -> int:
     from b2h_robot.train import require_torch
 
@@ -157,14 +168,17 @@ def run(args: argparse.Namespace) -> int:
     if args.scores_only:
         if scores is None:
             raise ValueError("--scores-only needs --scores JSON (the output of `b2h-robot eval --json`)")
+        _check_model(args.checkpoint)
         path = update_eval_scores(args.checkpoint, scores, args.out)
         print(f"wrote scores {', '.join(map(repr, scores))} into {path}", file=sys.stderr)
         return 0
     if args.ood_data and _is_onnx(args.checkpoint):
+        _check_model(args.checkpoint)
         path = update_ood_stats(args.checkpoint, args.ood_data, args.out)
         print(f"wrote b2h.ood statistics into {path}", file=sys.stderr)
         return 0
     if args.out is not None and (args.fp16_weights or args.stream_window) and _is_onnx(args.checkpoint):
+        _check_model(args.checkpoint)
         path = fp16_weights_copy(args.checkpoint, args.out) if args.fp16_weights else args.checkpoint
         if args.stream_window:
             path = dynamic_time_copy(path, args.out, args.stream_window)
