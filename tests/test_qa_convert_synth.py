@@ -118,3 +118,73 @@ def test_save_clip_keeps_any_case_of_npz(tmp_path):
     assert _clip(tmp_path / "b") == tmp_path / "b.npz"
     assert _clip(tmp_path / "c.v2") == tmp_path / "c.v2.npz"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["A.Npz", "b.npz", "c.v2.npz"]
+
+
+# --- synth: the output folder ------------------------------------------------------------------------------------
+
+
+def _synth(out: Path, *extra: str) -> list[str]:
+    return ["synth", "--minutes", "0.05", "--out", str(out), "--quiet", *extra]
+
+
+def test_synth_replaces_a_previous_corpus_and_leaves_none_of_its_clips(tmp_path, capsys):
+    import json
+
+    out = tmp_path / "c2"
+    assert main(_synth(out, "--speakers", "2")) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["corpus.json", "speaker_00", "speaker_01"]
+    (out / "speaker_01" / "clip_066.npz.tmp.npz").write_bytes(b"left by a run that was killed")
+    capsys.readouterr()
+    assert main(_synth(out, "--speakers", "1", "--seed", "5")) == 0
+    assert f"synth: {out}: the previous corpus there is replaced" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == ["corpus.json", "speaker_00"]
+    summary = json.loads((out / "corpus.json").read_text())
+    assert summary["n_speakers"] == 1 and summary["seed"] == 5
+    listed = {c["path"] for s in summary["speakers"].values() for c in s["clips"]}
+    assert {p.relative_to(out).as_posix() for p in out.rglob("*.npz")} == listed
+    # a corpus whose run was stopped (clips, no corpus.json) is replaced too
+    (out / "corpus.json").unlink()
+    (out / "speaker_03").mkdir()
+    (out / "speaker_03" / "clip_000.npz").write_bytes(b"x")
+    assert main(_synth(out, "--speakers", "1")) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["corpus.json", "speaker_00"]
+
+
+@pytest.mark.parametrize(
+    ("make", "shown"),
+    [
+        (lambda d: (d / "notes.txt").write_text("mine"), "notes.txt"),
+        (lambda d: (d / "corpus.json").write_text('{"tool": "other"}'), "corpus.json, not a synth corpus's"),
+        (lambda d: (d / "speaker_00").mkdir() or (d / "speaker_00" / "mine.wav").write_bytes(b"x"),
+         "speaker_00/mine.wav"),
+        (lambda d: (d / "sub").mkdir(), "sub"),
+    ],
+)
+def test_synth_refuses_a_folder_holding_other_files(tmp_path, capsys, make, shown):
+    out = tmp_path / "notes"
+    out.mkdir()
+    make(out)
+    before = _tree(out)
+    dirs = sorted(p.relative_to(out) for p in out.rglob("*"))
+    assert main(_synth(out, "--speakers", "1")) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"b2h-robot synth: --out {out}: the folder holds files that are not a synth corpus "
+                          f"({shown}); give a new or empty folder") and "Traceback" not in err, err
+    assert _tree(out) == before and sorted(p.relative_to(out) for p in out.rglob("*")) == dirs
+
+
+def test_synth_into_a_previous_corpus_with_a_foreign_file_touches_nothing(tmp_path, capsys):
+    out = tmp_path / "c"
+    assert main(_synth(out, "--speakers", "1")) == 0
+    (out / "notes.txt").write_text("mine")
+    before = _tree(out)
+    assert main(_synth(out, "--speakers", "2")) == 2
+    assert "(notes.txt)" in capsys.readouterr().err
+    assert _tree(out) == before
+
+
+def test_synth_into_an_empty_folder_still_works(tmp_path):
+    out = tmp_path / "empty"
+    out.mkdir()
+    assert main(_synth(out, "--speakers", "1")) == 0
+    assert (out / "corpus.json").is_file()

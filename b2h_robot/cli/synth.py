@@ -20,6 +20,10 @@ and hands, per-frame phase / gesture-kind labels) and DIR/corpus.json (styles, c
 gesture statistics, generation time). No real data is involved unless --idle-arms names a folder of
 recorded idle-standing arm motion to splice into rests.
 
+DIR must be a new or empty folder or a previous synth corpus, which is replaced (its corpus.json and
+speaker_XX folders are removed first, also those of a run that was stopped); a folder holding any other
+file is refused before anything is generated.
+
 examples:
   b2h-robot synth --speakers 8 --minutes 20 --seed 0 --out corpus/
   b2h-robot synth --speakers 12 --minutes 30 --seed 0 --out corpus/ --idle-arms ../shared/data/arms/reactidle
@@ -102,10 +106,14 @@ def _share(s: str) -> float:
 
 def run(args: argparse.Namespace) -> int:
     from b2h_robot.synth import write_corpus
+    from b2h_robot.synth.corpus import corpus_folder_problem, remove_previous_corpus
     from b2h_robot.synth.generator import check_minutes
 
     check_minutes(args.minutes, "--minutes")  # all inputs are checked before the output folder is made
     check_named_path(args.out, "--out", "folder")  # "" would write the corpus into the current folder
+    problem = corpus_folder_problem(args.out, "--out")  # a folder holding other files: refused before any work
+    if problem is not None:
+        raise ValueError(problem)
     pool = None
     if args.idle_arms:
         from b2h_robot.synth.idle import load_idle_pool
@@ -118,6 +126,8 @@ def run(args: argparse.Namespace) -> int:
     if args.lax_share is not None:
         extra["lax_share"] = args.lax_share
     with output_folder(args.out, "--out") as out:
+        if remove_previous_corpus(out):  # a previous corpus's clips go first: none of them stays beside the new one
+            print(f"synth: {out}: the previous corpus there is replaced", file=sys.stderr)
         summary = write_corpus(
             out, args.speakers, args.minutes, args.seed, show_progress=not args.quiet, idle_pool=pool, **extra
         )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -24,6 +25,77 @@ from b2h_robot.synth.generator import (
 )
 from b2h_robot.synth.idle import IdlePool
 from b2h_robot.synth.styles import SHAPE_STRENGTH_RANGE, SpeakerStyle, sample_styles
+
+#: The corpus summary beside the speaker folders.
+CORPUS_FILE = "corpus.json"
+_SPEAKER_FOLDER = re.compile(r"speaker_\d+")
+_CLIP_FILE = re.compile(r"clip_\d+\.npz(\.tmp\.npz)?")  # a clip, or the temporary file of one being written
+
+
+def _is_synth_summary(path: Path) -> bool:
+    try:
+        summary = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(summary, dict) and summary.get("generator") == "b2h_robot.synth"
+
+
+def _plain(path: Path, folder: bool) -> bool:
+    return not path.is_symlink() and (path.is_dir() if folder else path.is_file())
+
+
+def corpus_folder_problem(out: str | Path, what: str = "--out") -> str | None:
+    """Why the folder ``out`` cannot take a corpus (checked before anything is generated), or None.
+
+    Taken: a folder that does not exist, an empty folder, and a previous corpus (what :func:`write_corpus` writes:
+    its ``corpus.json`` and ``speaker_XX/clip_YYY.npz`` folders, also without ``corpus.json``: a run that was
+    stopped), which :func:`remove_previous_corpus` removes before the new one is written.  Refused, naming
+    ``what``: a folder that holds anything else (its files would sit among the clips, and be read as part of the
+    corpus)."""
+    out = Path(out)
+    if not out.is_dir():
+        return None  # a new folder (common.paths.output_folder refuses a file)
+    try:
+        others = []
+        for entry in sorted(out.iterdir()):
+            if entry.name == CORPUS_FILE and _plain(entry, folder=False):
+                if not _is_synth_summary(entry):
+                    others.append(f"{entry.name}, not a synth corpus's")
+            elif _SPEAKER_FOLDER.fullmatch(entry.name) and _plain(entry, folder=True):
+                others += [f"{entry.name}/{q.name}" for q in sorted(entry.iterdir())
+                           if not (_CLIP_FILE.fullmatch(q.name) and _plain(q, folder=False))]
+            else:
+                others.append(entry.name)
+    except OSError as e:
+        return f"{what} {out}: cannot list the folder ({e.strerror or e})"
+    if not others:
+        return None
+    shown = ", ".join(others[:5]) + (f" and {len(others) - 5} more" if len(others) > 5 else "")
+    return (f"{what} {out}: the folder holds files that are not a synth corpus ({shown}); give a new or empty "
+            f"folder, or a previous synth --out (its corpus is replaced)")
+
+
+def remove_previous_corpus(out: str | Path) -> int:
+    """Remove the previous corpus in ``out`` (a folder :func:`corpus_folder_problem` took): ``corpus.json``
+    first, then the clips (and temporary files) of its ``speaker_XX`` folders and those folders; nothing else.
+    Returns the number of clip files removed."""
+    out = Path(out)
+    if not out.is_dir():
+        return 0
+    (out / CORPUS_FILE).unlink(missing_ok=True)
+    removed = 0
+    for folder in sorted(out.iterdir()):
+        if not (_SPEAKER_FOLDER.fullmatch(folder.name) and _plain(folder, folder=True)):
+            continue
+        for clip in folder.iterdir():
+            if _CLIP_FILE.fullmatch(clip.name) and _plain(clip, folder=False):
+                clip.unlink()
+                removed += 1
+        try:
+            folder.rmdir()
+        except OSError:
+            pass  # something else there (corpus_folder_problem refused such a folder): it stays
+    return removed
 
 
 def write_corpus(
@@ -105,5 +177,5 @@ def write_corpus(
         "lax_share": None if styles_given else float(lax_share),
         "speakers": speakers,
     }
-    (out / "corpus.json").write_text(json.dumps(summary, indent=2))
+    (out / CORPUS_FILE).write_text(json.dumps(summary, indent=2))
     return summary
