@@ -103,3 +103,40 @@ def test_hw_with_a_simulation_only_hand_says_so(action, capsys):
     err = capsys.readouterr().err
     assert "--hand allegro_right: allegro_right is a simulation-only profile (bus.protocol = 'none')" in err, err
     assert "or --hand PROFILE" not in err and "Traceback" not in err
+
+
+# ------------------------------------------------------------------ mujoco sink: inset size, video fps
+
+
+@pytest.mark.parametrize("query,size", [
+    ("hand=leap&width=160&height=120", (160, 120)),
+    ("hand=shadow&width=160&height=120", (160, 120)),
+    ("hand=leap&width=64&height=480", (64, 480)),
+    ("hand=leap&width=52&height=64", (52, 64)),  # the smallest frame the inset fits in
+])  # fmt: skip
+def test_upper_body_inset_is_scaled_to_fit_small_frames(tmp_path, capsys, query, size):
+    pytest.importorskip("mujoco")
+    from PIL import Image
+
+    clip = _clip(tmp_path)
+    frames = tmp_path / "frames"
+    metrics = tmp_path / "m.json"
+    assert main(["run", "--source", f"replay:{clip}?speed=0", "--duration", "0.3", "--log-level", "error",
+                 "--sink", f"mujoco:upper_body?{query}&frames={frames}", "--metrics-out", str(metrics)]) == 0, \
+        capsys.readouterr().err  # fmt: skip
+    pngs = sorted(frames.glob("frame_*.png"))
+    assert pngs and Image.open(pngs[0]).size == size
+
+
+def test_upper_body_frame_too_small_for_the_inset_is_refused_at_start_naming_the_smallest(tmp_path):
+    pytest.importorskip("mujoco")
+    from b2h_robot.sinks.mujoco import from_uri, inset_height, smallest_inset_frame
+
+    assert smallest_inset_frame() == (52, 64)
+    assert inset_height(640, 480) == 240 and inset_height(1280, 960) == 480  # the default sizes as before
+    for w, h in ((51, 64), (52, 63), (16, 16)):
+        with pytest.raises(ValueError, match=rf"width={w}&height={h} leave no room .* at least width=52&height=64, "
+                                             "or compose=0"):  # fmt: skip
+            from_uri(f"mujoco:upper_body?hand=leap&render={tmp_path / 'v.mp4'}&width={w}&height={h}")
+    from_uri(f"mujoco:upper_body?hand=leap&render={tmp_path / 'v.mp4'}&width=16&height=16&compose=0")
+    from_uri("mujoco:upper_body?hand=leap&width=16&height=16")  # nothing rendered: no inset to fit

@@ -25,7 +25,8 @@ error.  Options:
 ``render``      MP4 file to write (offscreen, ``MUJOCO_GL=egl`` on headless machines)
 ``frames``      folder to write every rendered frame to as PNG (``frame_000000.png``, ...)
 ``fps``         video frame rate (default 30; the sim is sampled every ``rate / fps`` ticks)
-``width``       ``height``: size of the simulated view in pixels (default 640 x 480)
+``width``       ``height``: size of the simulated view in pixels (default 640 x 480; upper_body's inset is scaled
+                to fit, a frame too small for it (under 52 x 64) is refused unless ``compose=0``)
 ``hand``        upper_body only: the hands at the wrists, ``leap`` (default), ``amazinghand``, ``gripper``,
                 ``allegro``, ``shadow``
 ``camera``      a camera of the model (upper_body: ``front`` (default), ``straight``, ``hands``; two_hands:
@@ -71,8 +72,32 @@ URI_PARAMS: dict[str, tuple] = {
     "hand": (str, None),  # mujoco:upper_body only: the robot hand on the arms
     "shadows": (bool, None),
 }
-INSET_HEIGHT_FRACTION = 0.5  # the stick-figure inset of the upper-body video, as a share of the frame height
 VIEWER_FRAMING_S = 1.0  # the viewer's camera is held on the robot this long after it opens
+INSET_HEIGHT_FRACTION = 0.5  # the stick-figure inset of the upper-body video, as a share of the frame height
+INSET_HEIGHT_PX = 120  # ... but at least this tall when the frame has room for it
+INSET_MIN_HEIGHT_PX = 40  # the smallest inset drawn: a frame with no room for it is refused (or compose=0)
+INSET_MARGIN_PX = 12  # the inset's distance from the frame's edges (sim.render.inset_frame's margin)
+
+
+def _inset_width(h: int) -> int:
+    return 2 * int(round(0.36 * h))  # sim.render.ArmPanel's width for a height h
+
+
+def inset_height(width: int, height: int) -> int | None:
+    """The height of the upper-body video's stick-figure inset in a ``width`` x ``height`` frame: half the frame's
+    height, at least :data:`INSET_HEIGHT_PX`, scaled down to fit inside the frame with its margins; None when no
+    inset of at least :data:`INSET_MIN_HEIGHT_PX` fits."""
+    room_h, room_w = height - 2 * INSET_MARGIN_PX, width - 2 * INSET_MARGIN_PX
+    h = min(max(INSET_HEIGHT_PX, int(round(INSET_HEIGHT_FRACTION * height))), room_h)
+    while h >= INSET_MIN_HEIGHT_PX and _inset_width(h) > room_w:
+        h -= 1
+    return h if h >= INSET_MIN_HEIGHT_PX else None
+
+
+def smallest_inset_frame() -> tuple[int, int]:
+    """The smallest ``(width, height)`` an upper-body video with the stick-figure inset can have."""
+    h = INSET_MIN_HEIGHT_PX
+    return _inset_width(h) + 2 * INSET_MARGIN_PX, h + 2 * INSET_MARGIN_PX
 
 
 class NoDisplayError(ValueError):
@@ -142,6 +167,14 @@ class MujocoSink(Sink):
         self.compose, self.substeps = bool(compose), substeps
         self._rate_given = rate_hz is not None  # an explicit rate must agree with the node's (set_rate)
         self.rate_hz = 60.0 if rate_hz is None else float(rate_hz)
+        self._renders = self.render_path is not None or self.frames_dir is not None
+        self._inset_h: int | None = None
+        if self._renders and self.compose and hand == UPPER_BODY:
+            self._inset_h = inset_height(self.width, self.height)
+            if self._inset_h is None:
+                w, h = smallest_inset_frame()
+                raise ValueError(f"{self.name}: options width={self.width}&height={self.height} leave no room for the "
+                                 f"stick-figure inset: give at least width={w}&height={h}, or compose=0")  # fmt: skip
         self.use_viewer, self.menagerie, self.shadows = bool(viewer), bool(menagerie), bool(shadows)
         self.scene = None
         self._arm_retarget = None
@@ -204,10 +237,8 @@ class MujocoSink(Sink):
             self._renderer = SceneRenderer(
                 self.scene, width=self.width, height=self.height, camera=self.camera, shadows=self.shadows
             )
-            if self.compose:
-                inset = self.scene.arms is not None
-                h = max(120, int(round(INSET_HEIGHT_FRACTION * self.height))) if inset else self.height
-                self._panel = ArmPanel(min(h, self.height))
+            if self.compose:  # upper body: an inset that fits the frame (inset_height); else beside, as tall
+                self._panel = ArmPanel(self._inset_h if self._inset_h is not None else self.height)
             if self.render_path is not None:
                 self._writer = VideoWriter(self.render_path, fps=self.fps)
             if self.frames_dir is not None:
@@ -271,8 +302,11 @@ class MujocoSink(Sink):
         img = self._renderer.render()
         if self._panel is not None:
             label = f"t = {frame.t_s:6.2f} s  {frame.status}"
-            join = inset_frame if self.scene.arms is not None else compose_frame
-            img = join(img, frame.arms_aa, frame.hands_aa, label=label, panel=self._panel)
+            if self._inset_h is not None:
+                img = inset_frame(img, frame.arms_aa, frame.hands_aa, label=label, panel=self._panel,
+                                  margin_px=INSET_MARGIN_PX)
+            else:
+                img = compose_frame(img, frame.arms_aa, frame.hands_aa, label=label, panel=self._panel)
         self.last_image = img
         if self._writer is not None:
             self._writer.append(img)
