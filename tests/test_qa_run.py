@@ -140,3 +140,39 @@ def test_upper_body_frame_too_small_for_the_inset_is_refused_at_start_naming_the
             from_uri(f"mujoco:upper_body?hand=leap&render={tmp_path / 'v.mp4'}&width={w}&height={h}")
     from_uri(f"mujoco:upper_body?hand=leap&render={tmp_path / 'v.mp4'}&width=16&height=16&compose=0")
     from_uri("mujoco:upper_body?hand=leap&width=16&height=16")  # nothing rendered: no inset to fit
+
+
+def test_render_fps_above_the_tick_rate_is_refused_at_start(tmp_path, capsys):
+    pytest.importorskip("mujoco")
+    from b2h_robot.sinks.mujoco import MujocoSink, from_uri
+
+    clip = _clip(tmp_path)
+    video = tmp_path / "r30.mp4"
+    for fps in ("60", "120"):
+        assert main(["run", "--source", f"replay:{clip}?speed=0", "--rate", "30", "--duration", "1", "--log-level",
+                     "error", "--sink", f"mujoco:leap_right?render={video}&fps={fps}"]) == 2  # fmt: skip
+        err = capsys.readouterr().err
+        assert f"option fps={fps} is above the node's tick rate of 30 Hz" in err and "give fps <= 30" in err, err
+    assert not video.exists()
+    sink = from_uri(f"mujoco:leap_right?render={video}&fps=30")
+    sink.set_rate(30)  # equal: one frame a tick
+    with pytest.raises(ValueError, match="option fps=90 is above the option rate of 60 Hz"):
+        from_uri(f"mujoco:leap_right?render={video}&fps=90&rate=60")
+    with pytest.raises(ValueError, match="option fps=90 is above the tick rate of 60 Hz"):
+        MujocoSink("leap_right", render=video, fps=90).open()  # standalone: 60 Hz
+    slow = from_uri(f"mujoco:leap_right?render={video}&rate=20")
+    assert slow.fps == 20  # the default 30 follows a slower rate
+    from_uri("mujoco:leap_right?fps=120").set_rate(30)  # nothing rendered: fps unused
+
+
+def test_render_fps_at_the_tick_rate_gives_a_real_time_video(tmp_path, capsys):
+    pytest.importorskip("mujoco")
+    import json
+
+    clip = _clip(tmp_path)
+    metrics = tmp_path / "m.json"
+    assert main(["run", "--source", f"replay:{clip}?speed=0", "--rate", "30", "--duration", "1", "--log-level",
+                 "error", "--sink", f"mujoco:leap_right?render={tmp_path / 'v.mp4'}&fps=30", "--metrics-out",
+                 str(metrics)]) == 0  # fmt: skip
+    (sink,) = json.loads(metrics.read_text())["sinks"].values()
+    assert abs(sink["rendered"] / 30 - sink["frames"] / 30) < 0.05  # the video lasts as long as the run

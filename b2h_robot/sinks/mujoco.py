@@ -24,7 +24,8 @@ error.  Options:
 ==============  ==========================================================================================
 ``render``      MP4 file to write (offscreen, ``MUJOCO_GL=egl`` on headless machines)
 ``frames``      folder to write every rendered frame to as PNG (``frame_000000.png``, ...)
-``fps``         video frame rate (default 30; the sim is sampled every ``rate / fps`` ticks)
+``fps``         video frame rate (default 30, or the tick rate if lower; the sim is sampled every ``rate / fps``
+                ticks, so an fps above the tick rate is refused: the video would play faster than real time)
 ``width``       ``height``: size of the simulated view in pixels (default 640 x 480; upper_body's inset is scaled
                 to fit, a frame too small for it (under 52 x 64) is refused unless ``compose=0``)
 ``hand``        upper_body only: the hands at the wrists, ``leap`` (default), ``amazinghand``, ``gripper``,
@@ -77,6 +78,7 @@ INSET_HEIGHT_FRACTION = 0.5  # the stick-figure inset of the upper-body video, a
 INSET_HEIGHT_PX = 120  # ... but at least this tall when the frame has room for it
 INSET_MIN_HEIGHT_PX = 40  # the smallest inset drawn: a frame with no room for it is refused (or compose=0)
 INSET_MARGIN_PX = 12  # the inset's distance from the frame's edges (sim.render.inset_frame's margin)
+DEFAULT_FPS = 30.0
 
 
 def _inset_width(h: int) -> int:
@@ -123,7 +125,7 @@ class MujocoSink(Sink):
         *,
         render: str | Path | None = None,
         frames: str | Path | None = None,
-        fps: float = 30.0,
+        fps: float | None = None,
         width: int = 640,
         height: int = 480,
         camera: str | None = None,
@@ -163,7 +165,9 @@ class MujocoSink(Sink):
             prepare_for_viewer()
         self.render_path = Path(render) if render is not None else None
         self.frames_dir = Path(frames) if frames is not None else None
-        self.fps, self.width, self.height, self.camera = float(fps), int(width), int(height), camera
+        self._fps_given = fps is not None  # an explicit fps may not exceed the tick rate; the default follows it
+        self.fps = DEFAULT_FPS if fps is None else float(fps)
+        self.width, self.height, self.camera = int(width), int(height), camera
         self.compose, self.substeps = bool(compose), substeps
         self._rate_given = rate_hz is not None  # an explicit rate must agree with the node's (set_rate)
         self.rate_hz = 60.0 if rate_hz is None else float(rate_hz)
@@ -175,6 +179,8 @@ class MujocoSink(Sink):
                 w, h = smallest_inset_frame()
                 raise ValueError(f"{self.name}: options width={self.width}&height={self.height} leave no room for the "
                                  f"stick-figure inset: give at least width={w}&height={h}, or compose=0")  # fmt: skip
+        if self._rate_given:
+            self._check_fps(self.rate_hz, "option rate")
         self.use_viewer, self.menagerie, self.shadows = bool(viewer), bool(menagerie), bool(shadows)
         self.scene = None
         self._arm_retarget = None
@@ -190,6 +196,18 @@ class MujocoSink(Sink):
         self.last_image: np.ndarray | None = None
 
     # ------------------------------------------------------------------ lifecycle
+    def _check_fps(self, rate_hz: float, what: str) -> None:
+        """A video frame is rendered at most once a tick: an ``fps`` above the tick rate would give a video that
+        plays faster than real time, so it is refused; the default (30) follows a slower rate."""
+        if not self._renders:
+            return
+        if self._fps_given and self.fps > rate_hz:
+            raise ValueError(f"{self.name}: option fps={self.fps:g} is above the {what} of {rate_hz:g} Hz (one "
+                             f"video frame a tick at most: the video would play faster than real time); give "
+                             f"fps <= {rate_hz:g}, or a higher rate")  # fmt: skip
+        if not self._fps_given:
+            self.fps = min(DEFAULT_FPS, rate_hz)
+
     def set_rate(self, rate_hz: float) -> None:
         """The node's tick rate: one write advances the sim by ``1 / rate_hz`` s (the node calls this before open)."""
         r = float(rate_hz)
@@ -200,6 +218,7 @@ class MujocoSink(Sink):
                              "drop the option (the sim follows the node) or set node.rate_hz to match")  # fmt: skip
         if self.scene is not None and r != self.rate_hz:
             raise RuntimeError(f"{self.name}: set_rate({r:g}) after open() (the sim runs at {self.rate_hz:g} Hz)")
+        self._check_fps(r, "node's tick rate")
         self.rate_hz = r
 
     def output_paths(self) -> list[tuple[str, Path]]:
@@ -215,6 +234,7 @@ class MujocoSink(Sink):
     def open(self) -> None:
         if self.scene is not None:
             return
+        self._check_fps(self.rate_hz, "tick rate")  # standalone, without set_rate: the rate option or 60 Hz
         if self.render_path is not None:  # refused before the scene and the renderer are built, not at the end
             check_output_path(self.render_path, f"{self.name}: option render")
         from b2h_robot.sim.scene import TWO_HANDS, UPPER_BODY, MujocoScene
