@@ -171,3 +171,34 @@ def test_onnx_operations_refuse_a_file_that_is_not_a_b2h_model(tmp_path, capsys)
             assert str(path) in line and words in line, (path, extra, line)
             assert not out.exists(), (path, extra)
             assert (path.read_bytes() if path.exists() else None) == before, (path, extra)
+
+
+# -- 5. an ONNX model where a checkpoint is expected --------------------------------------------------------------
+
+
+@needs_model
+def test_an_onnx_model_without_an_operation_names_the_options_that_take_one(tmp_path, capsys):
+    model = Path(shutil.copy(SMALL_MODEL, tmp_path / "m.onnx"))
+    renamed = Path(shutil.copy(SMALL_MODEL, tmp_path / "m.bin"))  # an ONNX model by its bytes, whatever its name
+    ev = tmp_path / "ev.json"
+    ev.write_text(json.dumps(_eval_json(label="qa")))
+    out = tmp_path / "x.onnx"
+    for argv in ([str(model), "--out", str(out)], [str(model)], [str(renamed), "--out", str(out)],
+                 [str(model.with_suffix(".ONNX")), "--out", str(out)]):
+        if argv[0].endswith(".ONNX"):
+            shutil.copy(SMALL_MODEL, argv[0])
+        assert main(["export", *argv]) == 2, argv
+        line = _error_line(capsys, "export")
+        assert f"{argv[0]}: an ONNX model, not a training checkpoint" in line, line
+        for option in ("--scores-only", "--ood-data", "--fp16-weights", "--stream-window"):
+            assert option in line, line
+        assert "not a PyTorch checkpoint" not in line, line
+    assert main(["export", str(model), "--scores", str(ev), "--out", str(out)]) == 2
+    assert "--scores needs --scores-only" in _error_line(capsys, "export")
+    assert main(["export", str(model), "--fp16-weights"]) == 2
+    assert "--fp16-weights on the ONNX model" in _error_line(capsys, "export")
+    assert not out.exists() and model.read_bytes() == SMALL_MODEL.read_bytes()
+    # the renamed model still takes the ONNX operations
+    assert main(["export", str(renamed), "--scores-only", "--scores", str(ev), "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert out.is_file()

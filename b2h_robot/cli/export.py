@@ -34,7 +34,9 @@ examples:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("checkpoint", type=Path, help="training checkpoint (.pt), or the ONNX file with --scores-only")
+    p.add_argument("checkpoint", type=Path,
+                   help="training checkpoint (.pt), or an ONNX model with --scores-only, --ood-data, --fp16-weights "
+                        "or --stream-window")
     p.add_argument("--out", type=named_path_arg("file"), help="ONNX file to write")
     p.add_argument("--scores", type=Path, action="append", default=[], metavar="JSON",
                    help="eval JSON to embed (repeatable; each file's 'label' key or file stem names it)")
@@ -116,8 +118,25 @@ def _load_scores(paths: list[Path]) -> dict:
 
 
 def _is_onnx(path: Path) -> bool:
-    """Whether ``path`` names an ONNX model rather than a training checkpoint."""
-    return path.suffix.lower() == ".onnx"
+    """Whether ``path`` names an ONNX model rather than a training checkpoint: an .onnx name (any case), or a file
+    whose bytes parse as an ONNX model with a graph (a protobuf starting with its ir_version field, 0x08: a
+    checkpoint starts with a zip's ``PK`` or a pickle's 0x80)."""
+    if path.suffix.lower() == ".onnx":
+        return True
+    try:
+        with path.open("rb") as f:
+            if f.read(1) != b"\x08":
+                return False
+        import onnx
+
+        return len(onnx.load(str(path), load_external_data=False).graph.node) > 0
+    except Exception:  # not readable, not a protobuf, not ONNX: not an ONNX model (the checkpoint reader says what)
+        return False
+
+
+#: what export does with an ONNX model, for the message when one is given with none of these
+ONNX_OPERATIONS = ("--scores-only --scores JSON (add evaluation scores), --ood-data TRAIN_CLIPS (fit b2h.ood), "
+                   "--fp16-weights or --stream-window FRAMES with --out (write a copy)")
 
 
 def _check_out(args: argparse.Namespace) -> None:
@@ -172,18 +191,25 @@ def run(args: argparse.Namespace) -> int:
         path = update_eval_scores(args.checkpoint, scores, args.out)
         print(f"wrote scores {', '.join(map(repr, scores))} into {path}", file=sys.stderr)
         return 0
-    if args.ood_data and _is_onnx(args.checkpoint):
-        _check_model(args.checkpoint)
-        path = update_ood_stats(args.checkpoint, args.ood_data, args.out)
-        print(f"wrote b2h.ood statistics into {path}", file=sys.stderr)
-        return 0
-    if args.out is not None and (args.fp16_weights or args.stream_window) and _is_onnx(args.checkpoint):
-        _check_model(args.checkpoint)
-        path = fp16_weights_copy(args.checkpoint, args.out) if args.fp16_weights else args.checkpoint
-        if args.stream_window:
-            path = dynamic_time_copy(path, args.out, args.stream_window)
-        print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)", file=sys.stderr)
-        return 0
+    if _is_onnx(args.checkpoint):
+        if args.ood_data:
+            _check_model(args.checkpoint)
+            path = update_ood_stats(args.checkpoint, args.ood_data, args.out)
+            print(f"wrote b2h.ood statistics into {path}", file=sys.stderr)
+            return 0
+        if args.fp16_weights or args.stream_window:
+            if args.out is None:
+                given = "--fp16-weights" if args.fp16_weights else "--stream-window"
+                raise ValueError(f"{given} on the ONNX model {args.checkpoint} writes a copy: give --out COPY.onnx")
+            _check_model(args.checkpoint)
+            path = fp16_weights_copy(args.checkpoint, args.out) if args.fp16_weights else args.checkpoint
+            if args.stream_window:
+                path = dynamic_time_copy(path, args.out, args.stream_window)
+            print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)", file=sys.stderr)
+            return 0
+        hint = " (--scores needs --scores-only on a model)" if args.scores else ""
+        raise ValueError(f"{args.checkpoint}: an ONNX model, not a training checkpoint{hint}; on a model export "
+                         f"takes {ONNX_OPERATIONS}")
     if args.out is None:
         raise ValueError(f"--out is required to export {args.checkpoint}")
     path = export_checkpoint(args.checkpoint, args.out, eval_scores=scores)
