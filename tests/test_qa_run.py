@@ -176,3 +176,28 @@ def test_render_fps_at_the_tick_rate_gives_a_real_time_video(tmp_path, capsys):
                  str(metrics)]) == 0  # fmt: skip
     (sink,) = json.loads(metrics.read_text())["sinks"].values()
     assert abs(sink["rendered"] / 30 - sink["frames"] / 30) < 0.05  # the video lasts as long as the run
+
+
+# ------------------------------------------------------------------ record: the suffix in any case
+
+
+def test_record_path_with_an_uppercase_suffix_is_written_as_given(tmp_path, capsys):
+    import json
+
+    from b2h_robot.formats.clip import load_clip
+    from b2h_robot.sinks.record import from_uri
+    from b2h_robot.sinks.record_mcap import available as mcap_available
+
+    clip = _clip(tmp_path)
+    metrics = tmp_path / "m.json"
+    sinks = ["--sink", f"record:{tmp_path / 'UP.NPZ'}"]
+    if mcap_available():
+        sinks += ["--sink", f"record:{tmp_path / 'UP.MCAP'}"]
+    assert main(["run", "--source", f"replay:{clip}?speed=0", "--duration", "0.5", "--log-level", "error", *sinks,
+                 "--metrics-out", str(metrics)]) == 0, capsys.readouterr().err  # fmt: skip
+    written = sorted(p.name for p in tmp_path.iterdir() if p.name.startswith("UP"))
+    assert written == sorted(["UP.NPZ"] + (["UP.MCAP"] if len(sinks) > 2 else [])), written
+    assert load_clip(tmp_path / "UP.NPZ").n_frames > 0
+    rec = json.loads(metrics.read_text())["sinks"][f"record:{tmp_path / 'UP.NPZ'}"]
+    assert rec["path"] == str(tmp_path / "UP.NPZ")
+    assert from_uri("record:x.Npz").path.name == "x.Npz"
