@@ -201,3 +201,49 @@ def test_record_path_with_an_uppercase_suffix_is_written_as_given(tmp_path, caps
     rec = json.loads(metrics.read_text())["sinks"][f"record:{tmp_path / 'UP.NPZ'}"]
     assert rec["path"] == str(tmp_path / "UP.NPZ")
     assert from_uri("record:x.Npz").path.name == "x.Npz"
+
+
+# ------------------------------------------------------------------ model metadata: b2h.fps
+
+
+def _model_with_fps(tmp_path: Path, fps: str) -> Path:
+    import onnx
+
+    from b2h_robot.model import metadata as md
+    from b2h_robot.model.generator import model_path
+
+    proto = onnx.load(str(model_path("small")))
+    for prop in proto.metadata_props:
+        if prop.key == md.KEY_FPS:
+            prop.value = fps
+    dst = tmp_path / f"fps_{fps}.onnx"
+    onnx.save(proto, str(dst))
+    return dst
+
+
+@pytest.mark.parametrize("fps,shown", [("nan", "nan"), ("1e6", "1e+06"), ("0", "0"), ("-30", "-30"), ("inf", "inf"),
+                                       ("0.5", "0.5")])  # fmt: skip
+def test_model_fps_metadata_obeys_the_one_frame_rate_rule(tmp_path, capsys, fps, shown):
+    pytest.importorskip("onnx")
+    from b2h_robot.model import HandGenerator
+
+    model = _model_with_fps(tmp_path, fps)
+    words = f"{model}: metadata 'b2h.fps' must be a plausible frame rate, 1 to 1000 fps, got {shown}"
+    with pytest.raises(ValueError) as e:
+        HandGenerator(model)
+    assert str(e.value) == words
+    clip = _clip(tmp_path)
+    for argv in (["info", "--model", str(model)],
+                 ["run", "--model", str(model), "--source", f"replay:{clip}?speed=0", "--duration", "0.5"]):
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert words in err and "Traceback" not in err, (argv, err)
+
+
+def test_model_fps_rule_is_the_clips_rule():
+    from b2h_robot.formats import clip
+    from b2h_robot.model import metadata as md
+
+    assert md.FPS_RANGE == clip.FPS_RANGE
+    for v in (float("nan"), float("inf"), -float("inf"), 0.0, 0.999, 1.0, 30.0, 59.94, 1000.0, 1000.5, 1e6, -30.0):
+        assert md.fps_problem(v) == clip.fps_problem(v), v

@@ -40,6 +40,21 @@ KEY_OOD = "b2h.ood"
 
 _JSON_KEYS = (KEY_INPUT_LAYOUT, KEY_OUTPUT_LAYOUT, KEY_TRAINING_DATA, KEY_EVAL, KEY_CONFIG, KEY_OOD)
 
+#: The one frame-rate rule (:data:`b2h_robot.formats.clip.FPS_RANGE`, 1 to 1000 fps), which ``b2h.fps`` obeys as every
+#: clip's and ``--fps`` option's frame rate does; restated here because ``model/`` may not import ``formats/``
+#: (docs/architecture.md), and held equal to it, words included, by tests/test_qa_run.py.
+FPS_RANGE = (1.0, 1000.0)
+
+
+def fps_problem(value: float) -> str | None:
+    """What is wrong with ``value`` as a model's frame rate, in the words of
+    :func:`b2h_robot.formats.clip.fps_problem`; None for a rate in :data:`FPS_RANGE`."""
+    lo, hi = FPS_RANGE
+    if lo <= value <= hi:  # NaN fails both
+        return None
+    return f"must be a plausible frame rate, {lo:g} to {hi:g} fps, got {value:g}"
+
+
 SIXD_NOTE = "6D = first two columns of the local rotation matrix, [R[:,0], R[:,1]] (skeleton.rotations)"
 
 
@@ -125,17 +140,17 @@ def decode_metadata(raw: dict[str, str], where: str) -> dict[str, Any]:
             raise ValueError(f"{where}: metadata {k!r} is missing") from None
         except ValueError:
             raise ValueError(f"{where}: metadata {k!r} = {raw[k]!r} is not a valid {conv.__name__}") from None
+    problem = fps_problem(out[KEY_FPS])  # NaN, 0, 1e6: refused here, not as a failure deep in a command
+    if problem is not None:
+        raise ValueError(f"{where}: metadata {KEY_FPS!r} {problem}")
     out[KEY_ARM_INPUT] = raw.get(KEY_ARM_INPUT, arm_input.LEGACY)
     if out[KEY_ARM_INPUT] not in arm_input.names():
         raise ValueError(
             f"{where}: metadata {KEY_ARM_INPUT!r} = {out[KEY_ARM_INPUT]!r} is unknown to this b2h-robot "
             f"(it knows {list(arm_input.names())}); upgrade b2h-robot"
         )
-    if out[KEY_FPS] <= 0 or out[KEY_WINDOW] <= 0 or out[KEY_WINDOW] % 4:
-        raise ValueError(
-            f"{where}: metadata fps={out[KEY_FPS]} / window_frames={out[KEY_WINDOW]} invalid "
-            "(fps > 0, window a positive multiple of 4)"
-        )
+    if out[KEY_WINDOW] <= 0 or out[KEY_WINDOW] % 4:
+        raise ValueError(f"{where}: metadata {KEY_WINDOW!r} = {out[KEY_WINDOW]} invalid (a positive multiple of 4)")
     if KEY_STREAM_WINDOW in raw:
         try:
             sw = int(raw[KEY_STREAM_WINDOW])
