@@ -202,3 +202,61 @@ def test_an_onnx_model_without_an_operation_names_the_options_that_take_one(tmp_
     assert main(["export", str(renamed), "--scores-only", "--scores", str(ev), "--out", str(out)]) == 0
     capsys.readouterr()
     assert out.is_file()
+
+
+# -- 6. bench --variants and the help texts -----------------------------------------------------------------------
+
+
+@needs_model
+def test_bench_variants_leave_no_temporary_folder_and_report_every_variant(tmp_path, capsys, monkeypatch):
+    import logging
+    import tempfile
+
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
+    handlers = list(logging.getLogger().handlers)
+    argv = ["bench", "--model", str(SMALL_MODEL), "--variants", "--runs", "3", "--warmup", "1", "--no-torch", "--json"]
+    assert main(argv) == 0
+    captured = capsys.readouterr()
+    d = json.loads(captured.out)
+    assert "WARNING:root" not in captured.err and "pre-processing" not in captured.err, captured.err
+    assert logging.getLogger().handlers == handlers
+    assert list(scratch.iterdir()) == []  # the temporary variants are gone, and no path points at them
+    assert not any(k.endswith("_path") for k in d) and "removed at the end" in d["variants_note"]
+    assert d["variants_dir"] is None and d["window_frames"] == 64 and d["stream_window_frames"] == 32
+    for name in ("fp32", "fp16_weights", "int8_dynamic"):  # each timed, or skipped with its reason
+        assert f"onnxruntime_{name}" in d or d.get(f"{name}_skipped"), (name, d)
+    assert d["onnxruntime_int8_dynamic"]["runs"] == 3  # quantisable: the 2D-conv weights folded to initialisers
+    kept = tmp_path / "vd"
+    assert main([*argv[:-1], "--variants-dir", str(kept), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["variants_dir"] == str(kept) and "variants_note" not in d
+    assert Path(d["int8_dynamic_path"]).is_file() and Path(d["fp32_path"]).parent == kept
+
+
+@needs_model
+def test_bench_records_a_skipped_int8_variant(tmp_path, capsys, monkeypatch):
+    import onnxruntime.quantization as q
+
+    def fail(*a, **k):
+        raise RuntimeError("Expected /model/x/Conv_w2d\nto be an initializer")
+
+    monkeypatch.setattr(q, "quantize_dynamic", fail)
+    argv = ["bench", "--model", str(SMALL_MODEL), "--variants", "--variants-dir", str(tmp_path / "vd"), "--runs", "2",
+            "--warmup", "0", "--no-torch"]
+    assert main([*argv, "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["int8_dynamic_skipped"] == "Expected /model/x/Conv_w2d to be an initializer"
+    assert "onnxruntime_int8_dynamic" not in d and "onnxruntime_fp16_weights" in d
+    assert main(argv) == 0
+    assert "variant int8_dynamic skipped: Expected" in capsys.readouterr().out
+
+
+def test_export_and_bench_help_describe_the_shipped_models(capsys):
+    from b2h_robot.cli import bench, export
+
+    assert "(B, 64, 36)" not in export.DESCRIPTION
+    assert "bonedirs-v1" in export.DESCRIPTION and "32 frames" in export.DESCRIPTION
+    assert "64-frame window on" not in bench.HELP and "full trained window" in bench.HELP
+    assert "stream_window_frames" in bench.DESCRIPTION and "removed at the end" in bench.DESCRIPTION

@@ -4,25 +4,39 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import platform
 import resource
 import sys
+import tempfile
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from b2h_robot.common.paths import CreatedFolders, named_path_arg
 
+if TYPE_CHECKING:
+    import onnx
+
 NAME = "bench"
-HELP = "benchmark the generator: one 64-frame window on one thread (onnxruntime vs PyTorch eager)"
-DESCRIPTION = """Latency of one window (batch 1) on one thread: p50/p99/mean over --runs runs after --warmup
+HELP = ("benchmark the generator: one full trained window (64 frames for the shipped models) on one thread "
+        "(onnxruntime vs PyTorch eager)")
+DESCRIPTION = """Latency of one full window of the model's trained length (b2h.window_frames: 64 frames for the
+shipped models; batch 1, every output frame) on one thread: p50/p99/mean over --runs runs after --warmup
 runs, for onnxruntime (HandGenerator.predict_6d, and predict() with the axis-angle conversions) and,
 when torch is installed, for PyTorch eager on the same weights (rebuilt from the ONNX file) in the
 same process, interleaved in rounds so that machine noise hits both alike.  Also the model file
 size, the process's peak RSS (runtime only, before any variant or torch is loaded, and at the end),
 and the FLOPs per window.
+This is not the streaming node's call: the node runs the shorter b2h.stream_window_frames window (32
+frames for the shipped models) and computes only its last frames (benchmarks/cold_call.py and
+benchmarks/node_latency.py time that; docs/performance.md).
 With --variants, float32, float16-weight and int8 (dynamic quantisation) copies are written to a
-temporary folder (--variants-dir keeps them) and timed too; their accuracy cost is measured with
-`b2h-robot eval --model` on the written files.
+temporary folder, removed at the end (--variants-dir keeps them), and timed too; a variant that cannot
+be made or loaded is reported as skipped, with the reason, in the output.  Their accuracy cost is
+measured with `b2h-robot eval --model` on the files kept with --variants-dir.
 """
 
 
@@ -85,31 +99,74 @@ def _time_rounds(fns: dict, runs: int, warmup: int, rounds: int = 10) -> dict[st
     return out
 
 
-def _variants(model_path: Path, folder: Path) -> dict[str, Path]:
-    """float32, float16-weight and int8 (dynamic) copies of the model, all from its float32 form."""
+@contextmanager
+def _quiet_root_logger() -> Iterator[None]:
+    """onnxruntime's quantiser logs through the root logger ("WARNING:root:Please consider to run pre-processing
+    ..."), which also gives the root logger a stderr handler when it has none: both undone afterwards."""
+    root = logging.getLogger()
+    level, handlers = root.level, list(root.handlers)
+    root.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        root.setLevel(level)
+        root.handlers[:] = handlers
+
+
+def _constant_weights(path: Path) -> onnx.ModelProto:
+    """The model at ``path`` with each ``Unsqueeze`` of an initialiser by constant axes folded into an initialiser:
+    the decoder tail's convolutions run as 2D ones (train.export._as_2d_convs) on an unsqueezed weight, which
+    onnxruntime folds at session start but its quantiser wants as an initialiser."""
+    import numpy as np
+    import onnx
+    from onnx import numpy_helper
+
+    proto = onnx.load(str(path))
+    g = proto.graph
+    inits = {i.name: i for i in g.initializer}
+    kept = []
+    for node in g.node:
+        if node.op_type == "Unsqueeze" and len(node.input) == 2 and all(i in inits for i in node.input):
+            arr = numpy_helper.to_array(inits[node.input[0]])
+            for axis in sorted(int(a) for a in numpy_helper.to_array(inits[node.input[1]]).ravel()):
+                arr = np.expand_dims(arr, axis)
+            g.initializer.append(numpy_helper.from_array(arr, node.output[0]))
+        else:
+            kept.append(node)
+    del g.node[:]
+    g.node.extend(kept)
+    return proto
+
+
+def _variants(model_path: Path, folder: Path) -> tuple[dict[str, Path], dict[str, str]]:
+    """float32, float16-weight and int8 (dynamic) copies of the model, all from its float32 form; and the variants
+    that could not be made, with the reason."""
     from b2h_robot.train.export import fp16_weights_copy, fp32_weights_copy
 
     folder.mkdir(parents=True, exist_ok=True)
     fp32 = fp32_weights_copy(model_path, folder / (model_path.stem + "_fp32.onnx"))
     out = {"fp32": fp32, "fp16_weights": fp16_weights_copy(fp32, folder / (model_path.stem + "_fp16w.onnx"))}
+    skipped: dict[str, str] = {}
     try:
         from onnxruntime.quantization import QuantType, quantize_dynamic
 
         int8 = folder / (model_path.stem + "_int8.onnx")
-        quantize_dynamic(str(fp32), str(int8), weight_type=QuantType.QInt8)
+        with _quiet_root_logger():
+            quantize_dynamic(_constant_weights(fp32), str(int8), weight_type=QuantType.QInt8)
         out["int8_dynamic"] = int8
     except Exception as e:  # quantisation support differs between onnxruntime builds
-        print(f"int8 variant skipped: {e}", file=sys.stderr)
-    return out
+        skipped["int8_dynamic"] = " ".join(str(e).split()) or type(e).__name__
+        print(f"int8 variant skipped: {skipped['int8_dynamic']}", file=sys.stderr)
+    return out, skipped
 
 
 def run(args: argparse.Namespace) -> int:
     made = CreatedFolders()  # the --variants-dir folder made: removed again while empty if the benchmark fails
-    with made.removed_on_failure():
-        return _bench(args, made)
+    with made.removed_on_failure(), tempfile.TemporaryDirectory(prefix="b2h_bench_") as scratch:
+        return _bench(args, made, Path(scratch))  # the variants without --variants-dir: removed at the end
 
 
-def _bench(args: argparse.Namespace, made: CreatedFolders) -> int:
+def _bench(args: argparse.Namespace, made: CreatedFolders, scratch: Path) -> int:
     import numpy as np
     import onnxruntime as ort
 
@@ -134,7 +191,8 @@ def _bench(args: argparse.Namespace, made: CreatedFolders) -> int:
     result: dict = {
         "model": str(gen.path),
         "model_file_mb": round(gen.path.stat().st_size / 1e6, 3),
-        "window_frames": w,
+        "window_frames": w,  # the trained window, every output frame: what is timed
+        "stream_window_frames": int(gen.stream_window_frames),  # the node's window (not timed here)
         "threads": 1,
         "flops_per_window": flops_per_window(cfg, w),
         "macs_per_window": macs_per_window(cfg, w),
@@ -148,21 +206,27 @@ def _bench(args: argparse.Namespace, made: CreatedFolders) -> int:
     result["peak_rss_mb_runtime_only"] = round(_rss_mb(), 1)  # numpy + onnxruntime + the model, after warm-up
     variant_gens = {}
     if args.variants:
-        import tempfile
-
-        folder = args.variants_dir or Path(tempfile.mkdtemp(prefix="b2h_bench_"))
-        for name, path in _variants(gen.path, folder).items():
+        kept = args.variants_dir is not None
+        result["variants_dir"] = str(args.variants_dir) if kept else None
+        if not kept:
+            result["variants_note"] = "written to a temporary folder, removed at the end (--variants-dir keeps them)"
+        paths, skipped = _variants(gen.path, args.variants_dir if kept else scratch)
+        for name, path in paths.items():
             try:
                 vg = HandGenerator(path, intra_op_threads=1)
             except ValueError as e:
                 print(f"variant {name} not loadable: {e}", file=sys.stderr)
+                skipped[name] = f"not loadable: {e}"
                 continue
             variant_gens[name] = vg
             fns[f"onnxruntime_{name}"] = lambda vg=vg: vg.predict_6d(x)
             y0 = gen.predict_6d(x)
             result[f"{name}_file_mb"] = round(path.stat().st_size / 1e6, 3)
             result[f"{name}_max_abs_diff_6d"] = float(np.abs(vg.predict_6d(x) - y0).max())
-            result[f"{name}_path"] = str(path)
+            if kept:
+                result[f"{name}_path"] = str(path)
+        for name, why in skipped.items():
+            result[f"{name}_skipped"] = why
     torch_note = None
     if not args.no_torch:
         try:
@@ -202,7 +266,8 @@ def _bench(args: argparse.Namespace, made: CreatedFolders) -> int:
     if args.json:
         print(json.dumps(result))
         return 0
-    print(f"model {result['model']} ({result['model_file_mb']} MB), {w}-frame window, 1 thread")
+    print(f"model {result['model']} ({result['model_file_mb']} MB), one full {w}-frame window (every output frame; "
+          f"the node streams {result['stream_window_frames']}-frame windows), 1 thread")
     print(f"FLOPs per window: {result['flops_per_window'] / 1e6:.1f} M")
     for k in timings:
         s = result[k]
@@ -212,5 +277,9 @@ def _bench(args: argparse.Namespace, made: CreatedFolders) -> int:
         print(f"PyTorch eager / onnxruntime (p50): {result['eager_over_onnxruntime_p50']}x")
     if torch_note:
         print(torch_note)
+    for k in sorted(k for k in result if k.endswith("_skipped")):
+        print(f"variant {k.removesuffix('_skipped')} skipped: {result[k]}")
+    if result.get("variants_note"):
+        print(f"variants: {result['variants_note']}")
     print(f"peak RSS: {result['peak_rss_mb_runtime_only']} MB runtime only, {result['peak_rss_mb']} MB at the end")
     return 0

@@ -13,11 +13,15 @@ NAME = "export"
 HELP = "export a training checkpoint to ONNX (standardisation and metadata inside)"
 DESCRIPTION = """Export OUT/best.pt (or any Trainer checkpoint) to ONNX for the onnxruntime runtime.
 
-The graph takes raw 6D arms (B, 64, 36) and returns raw 6D hands (B, 64, 192); the training-set
-standardisation is inside.  Metadata: joint layout version, fps, window length, input/output
-layout, the training data description and, with --scores, evaluation scores (the JSON printed by
-`b2h-robot eval --json`).  --scores-only adds scores to an existing ONNX file's b2h.eval instead
-(in place, or into --out): the evaluations already there are kept, one of the same label replaced.
+The graph takes the arm input the model was trained on, (batch, time, C): b2h.arm_input, for the
+shipped models bonedirs-v1 (12 channels: the upper-arm and forearm directions; the older local6d-v1
+is raw 6D arms, 36), and returns raw 6D hands (batch, time, 192); the training-set standardisation
+is inside.  time is the trained window (b2h.window_frames, 64) unless --stream-window makes the axis
+dynamic and records the node's streaming window (the shipped models: 32 frames).  Metadata: joint
+layout version, fps, window length, input/output layout, the training data description and, with
+--scores, evaluation scores (the JSON printed by `b2h-robot eval --json`).  --scores-only adds scores
+to an existing ONNX file's b2h.eval instead (in place, or into --out): the evaluations already there
+are kept, one of the same label replaced.
 
 The out-of-distribution statistics of the training windows (b2h.ood, the runtime's "no harm when
 unsure" prior, docs/node.md) come from the checkpoint (the trainer stores them).  For a checkpoint
