@@ -188,3 +188,68 @@ def test_synth_into_an_empty_folder_still_works(tmp_path):
     out.mkdir()
     assert main(_synth(out, "--speakers", "1")) == 0
     assert (out / "corpus.json").is_file()
+
+
+# --- synth: sizes that never finish, a run that is stopped ---------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("extra", "words"),
+    [
+        (["--minutes", "1e308"], "--minutes: expected at most 100000 (1667 h), got 1e+308"),
+        (["--minutes", "1e6"], "--minutes: expected at most 100000 (1667 h), got 1000000.0"),
+        (["--speakers", "100000000"], "--speakers: expected at most 1000 speakers, got 100000000"),
+        (["--speakers", "1001", "--minutes", "0.05"], "--speakers: expected at most 1000 speakers, got 1001"),
+        (["--speakers", "8", "--minutes", "20000"],
+         "--speakers 8 x --minutes 20000 = 160000 minutes: expected at most 100000 minutes (1667 h) in the whole "
+         "corpus"),
+    ],
+)
+def test_synth_refuses_a_corpus_that_would_never_finish(tmp_path, capsys, extra, words):
+    out = tmp_path / "big"
+    assert main(["synth", "--out", str(out), "--quiet", *extra]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"b2h-robot synth: {words}\n") and "Traceback" not in err, err
+    assert not out.exists()
+
+
+def test_the_largest_sizes_are_taken_by_the_library_checks():
+    from b2h_robot.synth.corpus import MAX_SPEAKERS, MAX_TOTAL_MINUTES, check_corpus_size
+    from b2h_robot.synth.generator import MAX_MINUTES, check_minutes
+
+    check_corpus_size(MAX_SPEAKERS, MAX_TOTAL_MINUTES / MAX_SPEAKERS)
+    check_corpus_size(1, MAX_TOTAL_MINUTES)
+    check_minutes(MAX_MINUTES)
+    with pytest.raises(ValueError, match="minutes: expected at most 100000"):
+        check_minutes(MAX_MINUTES * 1.01)
+
+
+_STOPPED = """
+import os, signal, sys
+import numpy as np
+save = np.savez_compressed
+def save_then_stopped(path, **arrays):  # the clip's temporary file is written when the signal comes
+    save(path, **arrays)
+    os.kill(os.getpid(), signal.{sig})
+    import time
+    time.sleep(5)
+np.savez_compressed = save_then_stopped
+from b2h_robot.cli.main import main
+sys.exit(main(["synth", "--speakers", "1", "--minutes", "0.05", "--quiet", "--out", sys.argv[1]]))
+"""
+
+
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT"])
+def test_a_stopped_synth_leaves_no_temporary_file(tmp_path, sig):
+    import os
+    import subprocess
+    import sys
+
+    out = tmp_path / "c"
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    done = subprocess.run([sys.executable, "-c", _STOPPED.format(sig=sig), str(out)], capture_output=True, text=True,
+                          timeout=120, env=env)  # fmt: skip
+    assert done.returncode == 130, (done.returncode, done.stderr)
+    assert "interrupted" in done.stderr and "Traceback" not in done.stderr, done.stderr
+    assert not list(tmp_path.rglob("*.tmp.npz"))
+    assert not out.exists()  # the folders it made, left empty, are gone

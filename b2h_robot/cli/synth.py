@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 from b2h_robot.common.paths import check_named_path, output_folder
 
@@ -55,8 +59,11 @@ def _positive_float(s: str) -> float:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--speakers", type=_positive_int, default=8, help="number of speakers (default 8)")
-    p.add_argument("--minutes", type=_positive_float, default=20.0, help="minutes per speaker (default 20)")
+    p.add_argument("--speakers", type=_positive_int, default=8,
+                   help="number of speakers, 1 to 1000 (default 8)")
+    p.add_argument("--minutes", type=_positive_float, default=20.0,
+                   help="minutes per speaker (default 20); at most 100000 minutes (1667 h) in the whole corpus, "
+                   "speakers x minutes")
     p.add_argument("--seed", type=_seed, default=0, help="random seed; the same seed gives the same corpus (default 0)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -104,12 +111,32 @@ def _share(s: str) -> float:
 
 
 
+@contextmanager
+def _sigterm_interrupts() -> Iterator[None]:
+    """While the body runs, SIGTERM (``kill``, ``timeout``) stops it as Ctrl+C does: a KeyboardInterrupt, so that
+    the clip being written removes its temporary file (``formats.clip.save_clip``) and the folders left empty go
+    (``output_folder``); without it the process died with a ``clip_YYY.npz.tmp.npz`` beside the clips."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(_signum, _frame):
+        raise KeyboardInterrupt
+
+    before = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, before)
+
+
 def run(args: argparse.Namespace) -> int:
     from b2h_robot.synth import write_corpus
-    from b2h_robot.synth.corpus import corpus_folder_problem, remove_previous_corpus
-    from b2h_robot.synth.generator import check_minutes
+    from b2h_robot.synth.corpus import check_corpus_size, corpus_folder_problem, remove_previous_corpus
 
-    check_minutes(args.minutes, "--minutes")  # all inputs are checked before the output folder is made
+    # all inputs are checked before the output folder is made: the length per speaker (at least one clip), the
+    # number of speakers and the whole corpus's minutes (a corpus of 10^8 speakers or 1e308 minutes never ends)
+    check_corpus_size(args.speakers, args.minutes, "--speakers", "--minutes")
     check_named_path(args.out, "--out", "folder")  # "" would write the corpus into the current folder
     problem = corpus_folder_problem(args.out, "--out")  # a folder holding other files: refused before any work
     if problem is not None:
@@ -125,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
     extra = {} if args.shape_strength is None else {"shape_strength": args.shape_strength}
     if args.lax_share is not None:
         extra["lax_share"] = args.lax_share
-    with output_folder(args.out, "--out") as out:
+    with output_folder(args.out, "--out") as out, _sigterm_interrupts():
         if remove_previous_corpus(out):  # a previous corpus's clips go first: none of them stays beside the new one
             print(f"synth: {out}: the previous corpus there is replaced", file=sys.stderr)
         summary = write_corpus(

@@ -18,6 +18,7 @@ from b2h_robot.synth.generator import (
     GENERATOR_VERSION,
     KIND_LABELS,
     LICENCE_NOTE,
+    MAX_MINUTES,
     PHASES,
     check_minutes,
     clip_lengths_s,
@@ -25,6 +26,28 @@ from b2h_robot.synth.generator import (
 )
 from b2h_robot.synth.idle import IdlePool
 from b2h_robot.synth.styles import SHAPE_STRENGTH_RANGE, SpeakerStyle, sample_styles
+
+#: The most speakers in a corpus (the shipped model's has 12, the largest tried 48; ``sample_styles`` of 10^8 never
+#: ends), and the most minutes in a whole corpus, all speakers together (1 667 h).
+MAX_SPEAKERS = 1000
+MAX_TOTAL_MINUTES = MAX_MINUTES
+
+
+def check_corpus_size(n_speakers: int, minutes: float, speakers_what: str = "n_speakers",
+                      minutes_what: str = "minutes") -> None:  # fmt: skip
+    """Refuse a corpus that no use needs and that would not finish: over :data:`MAX_SPEAKERS` speakers, or over
+    :data:`MAX_TOTAL_MINUTES` in all (``minutes`` is checked by :func:`check_minutes`); the options are named by
+    ``speakers_what`` and ``minutes_what``."""
+    if n_speakers < 1:
+        raise ValueError(f"{speakers_what}: expected at least 1, got {n_speakers}")
+    if n_speakers > MAX_SPEAKERS:
+        raise ValueError(f"{speakers_what}: expected at most {MAX_SPEAKERS} speakers, got {n_speakers}")
+    check_minutes(minutes, minutes_what)
+    total = n_speakers * minutes
+    if total > MAX_TOTAL_MINUTES:
+        raise ValueError(f"{speakers_what} {n_speakers} x {minutes_what} {minutes:g} = {total:g} minutes: expected at "
+                         f"most {MAX_TOTAL_MINUTES:.0f} minutes ({MAX_TOTAL_MINUTES / 60:.0f} h) in the whole corpus")
+
 
 #: The corpus summary beside the speaker folders.
 CORPUS_FILE = "corpus.json"
@@ -118,9 +141,7 @@ def write_corpus(
     ``shape_strength``: the range of the speakers' gesture shape strength, ``lax_share`` their chance of the lax
     flat hand (:func:`sample_styles`; both ignored with ``styles``).
     """
-    if n_speakers < 1:
-        raise ValueError(f"n_speakers: expected at least 1, got {n_speakers}")
-    check_minutes(minutes)
+    check_corpus_size(n_speakers, minutes)
     if int(seed) < 0:
         raise ValueError(f"seed: expected a non-negative integer, got {seed!r}")
     out = Path(out_dir)
