@@ -42,6 +42,8 @@ def test_the_pose_for_frame_i_comes_from_the_window_that_ends_at_i_plus_L(random
 
 def test_parse_lookaheads():
     assert parse_lookaheads("0,2,4,8,16,32") == [0, 2, 4, 8, 16, 32]
-    for bad in ("", "a,b", "64", "-1"):
+    for bad in ("", "a,b", "-1"):
         with pytest.raises(ValueError, match="--lookahead"):
             parse_lookaheads(bad)
+    with pytest.raises(ValueError, match=r"--lookahead: .*\[0, 63\]"):  # the model's window is the bound
+        parse_lookaheads("64", window=64)

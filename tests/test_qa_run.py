@@ -247,3 +247,50 @@ def test_model_fps_rule_is_the_clips_rule():
     assert md.FPS_RANGE == clip.FPS_RANGE
     for v in (float("nan"), float("inf"), -float("inf"), 0.0, 0.999, 1.0, 30.0, 59.94, 1000.0, 1000.5, 1e6, -30.0):
         assert md.fps_problem(v) == clip.fps_problem(v), v
+
+
+# ------------------------------------------------------------------ lookahead: the bound of the model's window
+
+
+def test_run_lookahead_is_checked_against_the_models_streaming_window_naming_the_option(tmp_path, capsys, monkeypatch):
+    from b2h_robot.model import HandGenerator
+
+    monkeypatch.chdir(tmp_path)  # the default config's recording
+
+    w = HandGenerator().stream_window_frames
+    clip = _clip(tmp_path)
+    cfg = tmp_path / "node.toml"
+    cfg.write_text(f'[source]\nuri = "replay:{clip}?speed=0"\n[stream]\nlookahead_frames = {w}\n')
+    words = f"must be an integer in [0, {w - 1}] frames (below the model's streaming window, {w} frames), got"
+    for argv, where in (
+        (["--source", f"replay:{clip}?speed=0", "--lookahead", "-1"], f"--lookahead: {words} -1"),
+        (["--source", f"replay:{clip}?speed=0", "--lookahead", str(w)], f"--lookahead: {words} {w}"),
+        (["--source", f"replay:{clip}?speed=0", "--lookahead", "40", "--mode", "planned"], f"--lookahead: {words} 40"),
+        (["--config", str(cfg)], f"{cfg}: stream.lookahead_frames: {words} {w}"),
+    ):
+        assert main(["run", *argv, "--duration", "0.3", "--log-level", "error"]) == 2, argv
+        err = capsys.readouterr().err
+        assert err.splitlines()[0] == f"b2h-robot run: {where}", err
+    assert main(["run", "--source", f"replay:{clip}?speed=0", "--lookahead", str(w - 1), "--duration", "0.3",
+                 "--log-level", "error"]) == 0  # fmt: skip
+
+
+def test_eval_lookahead_is_checked_against_the_models_streaming_window_naming_the_option(tmp_path, capsys):
+    from b2h_robot.model import HandGenerator
+    from b2h_robot.node.lookahead import parse_lookaheads, streaming_predictors
+
+    w = HandGenerator().stream_window_frames
+    clip = _clip(tmp_path)
+    for text, words in ((f"0,{w + 8}", f"--lookahead: must be an integer in [0, {w - 1}] frames (below the model's "
+                                       f"streaming window, {w} frames), got {w + 8}"),
+                        ("0,-1", "--lookahead: each value must be a number of frames >= 0 (below the model's "
+                                 "streaming window), got -1 in '0,-1'")):  # fmt: skip
+        assert main(["eval", "--data", str(clip), "--lookahead", text]) == 2
+        err = capsys.readouterr().err
+        assert f"b2h-robot eval: {words}" in err.splitlines(), err
+        assert "node starts" not in err and "[0, 63]" not in err
+    assert parse_lookaheads("0,2,63") == [0, 2, 63]  # the model's window decides (streaming_predictors)
+    with pytest.raises(ValueError, match=r"--lookahead: each value must be an integer in \[0, 31\] frames .* got 32"):
+        parse_lookaheads("0,32", window=32)
+    with pytest.raises(ValueError, match=rf"--lookahead: must be an integer in \[0, {w - 1}\]"):
+        streaming_predictors(HandGenerator(), [0, 64])

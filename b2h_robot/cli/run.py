@@ -75,7 +75,10 @@ def _apply_overrides(cfg, args):
         cfg.log_format = args.log_format
     if args.log_level is not None:
         cfg.log_level = args.log_level
-    for part, prefix in ((cfg.loop, "--duration/--rate"), (cfg.stream, "--lookahead")):
+    # --lookahead: checked against the model's streaming window once the model is loaded (build_node), the bound that
+    # applies; the rest of [stream] here
+    stream = cfg.stream if args.lookahead is None else dataclasses.replace(cfg.stream, lookahead_frames=0)
+    for part, prefix in ((cfg.loop, "--duration/--rate"), (stream, "--lookahead")):
         try:
             part.validate()
         except ValueError as e:
@@ -162,7 +165,8 @@ def run(args: argparse.Namespace) -> int:
     # one line, exit 2 (nothing is opened before node.run, which closes what it opened)
     cfg = _apply_overrides(load_config(args.config), args)
     setup_logging(cfg.log_level, cfg.log_format)
-    node = build_node(cfg)
+    where = "--lookahead" if args.lookahead is not None else f"{cfg.path or '[stream]'}: stream.lookahead_frames"
+    node = build_node(cfg, lookahead_option=where)
     refuse_overwriting(cfg, args, node.sinks)  # nothing is opened or written yet
 
     def _stop(signum, _frame):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from b2h_robot.node.config import NodeConfig
+from b2h_robot.node.lookahead import check_lookahead
 from b2h_robot.node.loop import Node, PlannedDriver, StreamDriver
 from b2h_robot.node.metrics import NodeMetrics
 from b2h_robot.node.planned import PlannedMotion
@@ -19,9 +20,12 @@ def load_generator(path: str | None, threads: int = 1):
     return HandGenerator(path, intra_op_threads=threads)
 
 
-def build_node(cfg: NodeConfig, *, generator=None) -> Node:
-    """Source (or planned trajectory), generator, sinks; nothing is opened until :meth:`Node.run`."""
+def build_node(cfg: NodeConfig, *, generator=None, lookahead_option: str = "stream.lookahead_frames") -> Node:
+    """Source (or planned trajectory), generator, sinks; nothing is opened until :meth:`Node.run`.  The lookahead
+    is checked against the model's streaming window, refused naming ``lookahead_option`` (``--lookahead``, or the
+    config file's field)."""
     gen = generator if generator is not None else load_generator(cfg.model_path, cfg.model_threads)
+    check_lookahead(cfg.stream.lookahead_frames, gen, lookahead_option, cfg.stream.window_frames)
     metrics = NodeMetrics()
     source = make_source(cfg.source)
     if cfg.mode == "planned":

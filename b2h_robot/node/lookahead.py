@@ -26,18 +26,51 @@ import numpy as np
 from b2h_robot.node.stream import StreamConfig, StreamingInference, batches_windows
 from b2h_robot.sources.base import ArmFrame
 
-__all__ = ["StreamingPredictor", "parse_lookaheads", "streaming_predictors", "DEFAULT_LOOKAHEADS"]
+__all__ = ["StreamingPredictor", "check_lookahead", "lookahead_problem", "parse_lookaheads", "streaming_predictors",
+           "streaming_window", "DEFAULT_LOOKAHEADS"]
 
 DEFAULT_LOOKAHEADS = (0, 2, 4, 8, 16, 32)
 
 
-def parse_lookaheads(text: str) -> list[int]:
+def streaming_window(generator, window_frames: int = 0) -> int:
+    """The window (frames) the node streams ``generator`` at: ``[stream] window_frames`` when set (non-zero), else
+    the model's streaming window (``b2h.stream_window_frames``, else its trained window)."""
+    return int(window_frames or getattr(generator, "stream_window_frames", generator.window_frames))
+
+
+def lookahead_problem(value: object, window: int) -> str | None:
+    """What is wrong with ``value`` as a lookahead for a streaming window of ``window`` frames (the bound that
+    applies: below the window), to follow the option's name; None for a good one."""
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < window:
+        return (f"must be an integer in [0, {window - 1}] frames (below the model's streaming window, {window} "
+                f"frames), got {value!r}")  # fmt: skip
+    return None
+
+
+def check_lookahead(value: object, generator, option: str, window_frames: int = 0) -> None:
+    """A ValueError naming ``option`` (``--lookahead``, ``stream.lookahead_frames``) unless ``value`` is below the
+    window the node streams ``generator`` at (:func:`streaming_window`)."""
+    problem = lookahead_problem(value, streaming_window(generator, window_frames))
+    if problem is not None:
+        raise ValueError(f"{option}: {problem}")
+
+
+def parse_lookaheads(text: str, window: int | None = None) -> list[int]:
+    """``--lookahead``'s comma-separated frame counts; each checked against the streaming window ``window`` when
+    given (:func:`streaming_predictors` checks them against the model's)."""
     try:
         vals = [int(x) for x in str(text).split(",") if x.strip()]
     except ValueError:
         raise ValueError(f"--lookahead: expected comma-separated frame counts like 0,2,4,8, got {text!r}") from None
-    if not vals or any(v < 0 or v > 63 for v in vals):
-        raise ValueError(f"--lookahead: each value must be in [0, 63] frames, got {text!r}")
+    if not vals:
+        raise ValueError(f"--lookahead: expected comma-separated frame counts like 0,2,4,8, got {text!r}")
+    for v in vals:
+        if v < 0:
+            raise ValueError(f"--lookahead: each value must be a number of frames >= 0 (below the model's streaming "
+                             f"window), got {v} in {text!r}")  # fmt: skip
+        problem = None if window is None else lookahead_problem(v, window)
+        if problem is not None:
+            raise ValueError(f"--lookahead: each value {problem} in {text!r}")
     return vals
 
 
@@ -98,11 +131,15 @@ class StreamingPredictor:
         return out
 
 
-def streaming_predictors(generator, lookaheads: list[int]) -> dict[str, StreamingPredictor]:
+def streaming_predictors(generator, lookaheads: list[int], option: str = "--lookahead",
+                         ) -> dict[str, StreamingPredictor]:  # fmt: skip
     """One :class:`StreamingPredictor` per lookahead, named ``stream_L<L>`` (the predictors of ``eval --lookahead``).
 
-    With a model that carries ``b2h.ood`` each L also gets ``stream_L<L>_raw``: the prior off.
+    With a model that carries ``b2h.ood`` each L also gets ``stream_L<L>_raw``: the prior off.  A lookahead not
+    below the model's streaming window is refused naming ``option`` and the window.
     """
+    for L in lookaheads:
+        check_lookahead(L, generator, option)
     out: dict[str, StreamingPredictor] = {}
     for L in lookaheads:
         out[f"stream_L{L}"] = StreamingPredictor(generator, L)
