@@ -110,6 +110,9 @@ BAD = [
     (b'{"t": 1.0, "arms": [[1001, 0, 0], [0,0,0], [0,0,0], [0,0,0], [0,0,0], [0,0,0]]}', "out_of_range"),
     (b'{"t": 1.0, "arms": [[1' + b"0" * 400 + b', 0, 0], [0,0,0], [0,0,0], [0,0,0], [0,0,0], [0,0,0]]}', "non_finite"),
     (b'{"t": 1' + b"0" * 400 + b', "arms": []}', "bad_t"),
+    (b'{"t": 1e308, "arms": []}', "bad_t"),  # finite, but no clock: the node's time mapping would lose the ticks
+    (b'{"t": -1e308, "arms": []}', "bad_t"),
+    (b'{"t": 1.7e12, "arms": []}', "bad_t"),  # a Unix time in milliseconds, taken for seconds
     (b'{"t": 1' + b"0" * 4400 + b', "arms": []}', "bad_json"),  # past Python's 4300-digit int limit
 ]
 

@@ -8,7 +8,9 @@ Two payloads:
   omits keep their last value; names the profile does not know are ignored and counted
   (``unknown_joint``).
 
-``t`` is the sender's clock in seconds (any origin); the node maps it onto its own clock.  Every
+``t`` is the sender's clock in seconds (any origin, at most :data:`MAX_ABS_T_S` from it: a Unix time fits, a time
+in ms or ns since the epoch, or a number like 1e308, which no clock keeps, is ``bad_t``); the node maps it onto its
+own clock.  Every
 datagram that cannot be used is dropped and counted by reason (``oversized``, ``not_utf8``,
 ``bad_json``, ``not_object``, ``bad_t``, ``bad_arms``, ``bad_joints``, ``non_finite``,
 ``no_arm_profile``, ``ambiguous``, ``no_payload``); the socket never blocks.
@@ -35,6 +37,10 @@ DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 9870
 DEFAULT_MAX_DATAGRAM_BYTES = 8192
 MAX_JOINTS_PER_MESSAGE = 256
+#: the largest sender time accepted, in seconds either side of the sender clock's origin (about 317 years: a Unix
+#: time in seconds fits, with float64 steps of 2 us); beyond it the node's clock mapping loses the ticks (1e308 took
+#: a recording's times to -39351 s)
+MAX_ABS_T_S = 1e10
 
 
 class _Reject(Exception):
@@ -95,7 +101,7 @@ class UdpJsonSource(UdpSource):
         if not isinstance(obj, dict):
             raise _Reject("not_object")
         t = obj.get("t")
-        if not _finite_number(t):
+        if not _finite_number(t) or not -MAX_ABS_T_S <= t <= MAX_ABS_T_S:
             raise _Reject("bad_t")
         has_arms, has_joints = "arms" in obj, "joints" in obj
         if has_arms and has_joints:
