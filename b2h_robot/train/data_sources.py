@@ -165,15 +165,17 @@ def dataset_record(ds: Dataset, parts: dict[str, list[Take]], how: str) -> dict[
 
 
 def note_result(rec: dict[str, Any], part: str, take: Take, reason: str | None, resampled_from_fps: float | None,
-                fps: float, nominal: float | None) -> None:
-    """Update ``rec`` with one take's outcome (and print skips and off-rate takes)."""
+                fps: float | None, nominal: float | None) -> None:
+    """Update ``rec`` with one take's outcome (and print skips and off-rate takes); ``fps``: the rate the takes are
+    resampled to (None: each take keeps its own rate, ``convert`` without ``--fps``)."""
     if reason is not None:
         rec["skipped"].append({"file": str(take.path), "reason": reason})
         rec["parts"][part]["takes"].remove(take.name)
         _log(f"skipped {reason}")
     elif resampled_from_fps is not None:
-        rec["resampled"].append({"file": str(take.path), "from_fps": resampled_from_fps, "to_fps": fps})
-        done = f"resampled to {fps:g} fps" if abs(resampled_from_fps - fps) > 1e-6 else "used as it is"
+        to_fps = resampled_from_fps if fps is None else fps
+        rec["resampled"].append({"file": str(take.path), "from_fps": resampled_from_fps, "to_fps": to_fps})
+        done = f"resampled to {to_fps:g} fps" if abs(resampled_from_fps - to_fps) > 1e-6 else "used as it is"
         _log(f"note: {take.path}: {resampled_from_fps:g} fps, not the dataset's documented {nominal:g} fps; {done}")
 
 
@@ -357,7 +359,7 @@ def convert_dataset(ds: Dataset, out_dir: str | Path, *, fps: float | None = Non
     written = 0
     for p, t in progress(items, total=len(items), desc=f"convert {ds.info.key}", disable=quiet or len(items) < 2):
         res = load_take(ds, t, fps)
-        note_result(rec, p, t, res.reason, res.resampled_from_fps, fps or 0.0, ds.info.nominal_fps)
+        note_result(rec, p, t, res.reason, res.resampled_from_fps, fps, ds.info.nominal_fps)
         if res.clip is None:
             continue
         res.clip.meta["split_part"] = p
