@@ -106,6 +106,8 @@ def test_a_failed_run_keeps_what_it_wrote(tmp_path):
 
 
 def test_synth_still_writes_a_corpus(tmp_path, capsys):
-    assert main(_synth(tmp_path / "c", "--seed", "0", "--idle-share", "0")) == 0
+    assert main(_synth(tmp_path / "c", "--seed", "0", "--idle-share", "0")) == 2  # ignored without --idle-arms
+    assert "--idle-share 0: only with --idle-arms" in capsys.readouterr().err and not (tmp_path / "c").exists()
+    assert main(_synth(tmp_path / "c", "--seed", "0")) == 0
     assert (tmp_path / "c" / "corpus.json").is_file()
     assert len(list((tmp_path / "c").glob("speaker_00/clip_*.npz"))) == 1

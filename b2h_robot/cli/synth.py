@@ -6,6 +6,7 @@ import argparse
 import signal
 import sys
 import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
@@ -84,7 +85,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "recurrent hand shape of co-speech gesture, instead of its own shape (default 0: the library's shapes)",
     )
     p.add_argument(
-        "--idle-share", type=_share, default=0.5, metavar="P",
+        "--idle-share", type=_share, default=None, metavar="P",
         help="with --idle-arms: fraction (0-1) of rests (of at least 1.5 s) that get recorded arms (default 0.5)",
     )
 
@@ -136,7 +137,11 @@ def run(args: argparse.Namespace) -> int:
 
     # all inputs are checked before the output folder is made: the length per speaker (at least one clip), the
     # number of speakers and the whole corpus's minutes (a corpus of 10^8 speakers or 1e308 minutes never ends)
+    started = time.monotonic()
     check_corpus_size(args.speakers, args.minutes, "--speakers", "--minutes")
+    if args.idle_share is not None and not args.idle_arms:
+        raise ValueError(f"--idle-share {args.idle_share:g}: only with --idle-arms (the recorded idle motion it shares "
+                         "out); give --idle-arms FOLDER or leave --idle-share out")  # fmt: skip
     check_named_path(args.out, "--out", "folder")  # "" would write the corpus into the current folder
     problem = corpus_folder_problem(args.out, "--out")  # a folder holding other files: refused before any work
     if problem is not None:
@@ -146,7 +151,7 @@ def run(args: argparse.Namespace) -> int:
         from b2h_robot.synth.idle import load_idle_pool
 
         try:
-            pool = load_idle_pool(args.idle_arms, share=args.idle_share)
+            pool = load_idle_pool(args.idle_arms, share=0.5 if args.idle_share is None else args.idle_share)
         except ValueError as e:  # a ClipFormatError too: b2h_robot.cli.main reports it, naming the option, exit 2
             raise ValueError(f"--idle-arms: {e}") from e
     extra = {} if args.shape_strength is None else {"shape_strength": args.shape_strength}
@@ -161,7 +166,7 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"wrote {summary['n_clips']} clips, {summary['total_hours']:.2f} h "
         f"({summary['n_speakers']} speakers x {summary['minutes_per_speaker']:g} min) to {args.out} "
-        f"in {summary['generation_s']:.1f} s",
+        f"in {time.monotonic() - started:.1f} s",  # the whole command's time, the idle arms' loading included
         file=sys.stderr,
     )
     return 0
