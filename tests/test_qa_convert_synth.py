@@ -253,3 +253,11 @@ def test_a_stopped_synth_leaves_no_temporary_file(tmp_path, sig):
     assert "interrupted" in done.stderr and "Traceback" not in done.stderr, done.stderr
     assert not list(tmp_path.rglob("*.tmp.npz"))
     assert not out.exists()  # the folders it made, left empty, are gone
+
+
+def test_convert_refuses_a_joint_map_that_no_input_uses(tmp_path, capsys):
+    """--joint-map maps BVH joints: given with .npz inputs only it was ignored without a word."""
+    src = save_clip(Clip(fps=30.0, arms=np.zeros((10, 6, 3))), tmp_path / "a.npz")
+    assert main(["convert", str(src), "--joint-map", "zeggs", "--out", str(tmp_path / "o.npz")]) == 2
+    assert "--joint-map zeggs: maps BVH joints, and none of the 1 input(s) is a .bvh file" in capsys.readouterr().err
+    assert not (tmp_path / "o.npz").exists()

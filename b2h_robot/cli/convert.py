@@ -121,6 +121,9 @@ def run(args: argparse.Namespace) -> int:
     files = _expand(args.inputs)
     if not files:
         raise ValueError("no input files")
+    if jm is not None and not any(f.suffix.lower() == ".bvh" for f in files):
+        raise ValueError(f"--joint-map {args.joint_map}: maps BVH joints, and none of the {len(files)} input(s) is a "
+                         ".bvh file (the others hold canonical or recorded joints already); leave it out")  # fmt: skip
     out = Path(args.out)
     single = len(files) == 1 and not (out.is_dir() or str(args.out).endswith(("/", "\\")))
     if single and out.suffix and out.suffix.lower() != ".npz":
