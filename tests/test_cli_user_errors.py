@@ -225,7 +225,8 @@ def test_show_convert_demo_and_synth_refusals_are_raised_and_reported_by_main(tm
     png, npz = str(tmp_path / "x.png"), str(tmp_path / "x.npz")
     calls = [
         (["show", clip, "--out", png, "--dpi", "5"], "--dpi must be 10 to 600, got 5"),
-        (["show", clip, "--out", png, "--start-s", "5"], "--start-s/--end-s: empty time range 5..the end s (the clip is 2.00 s)"),
+        (["show", clip, "--out", png, "--start-s", "5"],
+         "--start-s/--end-s: empty time range 5..the end s (the clip is 2.00 s)"),
         (["show", clip, "--out", str(tmp_path / "x.gif")], f"--out {tmp_path / 'x.gif'}: expected a picture file"),
         (["convert", clip, "--out", npz, "--fps", "30"],
          "--fps resamples the takes of a dataset root; a file keeps its own rate"),

@@ -13,12 +13,8 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from b2h_robot.common.paths import CreatedFolders, named_path_arg
-
-if TYPE_CHECKING:
-    import onnx
 
 NAME = "bench"
 HELP = ("benchmark the generator: one full trained window (64 frames for the shipped models) on one thread "
@@ -113,35 +109,10 @@ def _quiet_root_logger() -> Iterator[None]:
         root.handlers[:] = handlers
 
 
-def _constant_weights(path: Path) -> onnx.ModelProto:
-    """The model at ``path`` with each ``Unsqueeze`` of an initialiser by constant axes folded into an initialiser:
-    the decoder tail's convolutions run as 2D ones (train.export._as_2d_convs) on an unsqueezed weight, which
-    onnxruntime folds at session start but its quantiser wants as an initialiser."""
-    import numpy as np
-    import onnx
-    from onnx import numpy_helper
-
-    proto = onnx.load(str(path))
-    g = proto.graph
-    inits = {i.name: i for i in g.initializer}
-    kept = []
-    for node in g.node:
-        if node.op_type == "Unsqueeze" and len(node.input) == 2 and all(i in inits for i in node.input):
-            arr = numpy_helper.to_array(inits[node.input[0]])
-            for axis in sorted(int(a) for a in numpy_helper.to_array(inits[node.input[1]]).ravel()):
-                arr = np.expand_dims(arr, axis)
-            g.initializer.append(numpy_helper.from_array(arr, node.output[0]))
-        else:
-            kept.append(node)
-    del g.node[:]
-    g.node.extend(kept)
-    return proto
-
-
 def _variants(model_path: Path, folder: Path) -> tuple[dict[str, Path], dict[str, str]]:
     """float32, float16-weight and int8 (dynamic) copies of the model, all from its float32 form; and the variants
     that could not be made, with the reason."""
-    from b2h_robot.train.export import fp16_weights_copy, fp32_weights_copy
+    from b2h_robot.train.export import constant_weights_proto, fp16_weights_copy, fp32_weights_copy
 
     folder.mkdir(parents=True, exist_ok=True)
     fp32 = fp32_weights_copy(model_path, folder / (model_path.stem + "_fp32.onnx"))
@@ -152,7 +123,7 @@ def _variants(model_path: Path, folder: Path) -> tuple[dict[str, Path], dict[str
 
         int8 = folder / (model_path.stem + "_int8.onnx")
         with _quiet_root_logger():
-            quantize_dynamic(_constant_weights(fp32), str(int8), weight_type=QuantType.QInt8)
+            quantize_dynamic(constant_weights_proto(fp32), str(int8), weight_type=QuantType.QInt8)
         out["int8_dynamic"] = int8
     except Exception as e:  # quantisation support differs between onnxruntime builds
         skipped["int8_dynamic"] = " ".join(str(e).split()) or type(e).__name__

@@ -122,20 +122,9 @@ def _load_scores(paths: list[Path]) -> dict:
 
 
 def _is_onnx(path: Path) -> bool:
-    """Whether ``path`` names an ONNX model rather than a training checkpoint: an .onnx name (any case), or a file
-    whose bytes parse as an ONNX model with a graph (a protobuf starting with its ir_version field, 0x08: a
-    checkpoint starts with a zip's ``PK`` or a pickle's 0x80)."""
-    if path.suffix.lower() == ".onnx":
-        return True
-    try:
-        with path.open("rb") as f:
-            if f.read(1) != b"\x08":
-                return False
-        import onnx
+    from b2h_robot.train.export import is_onnx_model
 
-        return len(onnx.load(str(path), load_external_data=False).graph.node) > 0
-    except Exception:  # not readable, not a protobuf, not ONNX: not an ONNX model (the checkpoint reader says what)
-        return False
+    return is_onnx_model(path)
 
 
 #: what export does with an ONNX model, for the message when one is given with none of these

@@ -324,6 +324,45 @@ def fp32_weights_copy(src: str | Path, dst: str | Path) -> Path:
     return Path(dst)
 
 
+def constant_weights_proto(path: str | Path) -> onnx.ModelProto:
+    """The model at ``path`` with each ``Unsqueeze`` of an initialiser by constant axes folded into an initialiser:
+    the decoder tail's convolutions run as 2D ones (train.export._as_2d_convs) on an unsqueezed weight, which
+    onnxruntime folds at session start but its quantiser wants as an initialiser (``bench --variants``)."""
+    from onnx import numpy_helper
+
+    proto = onnx.load(str(path))
+    g = proto.graph
+    inits = {i.name: i for i in g.initializer}
+    kept = []
+    for node in g.node:
+        if node.op_type == "Unsqueeze" and len(node.input) == 2 and all(i in inits for i in node.input):
+            arr = numpy_helper.to_array(inits[node.input[0]])
+            for axis in sorted(int(a) for a in numpy_helper.to_array(inits[node.input[1]]).ravel()):
+                arr = np.expand_dims(arr, axis)
+            g.initializer.append(numpy_helper.from_array(arr, node.output[0]))
+        else:
+            kept.append(node)
+    del g.node[:]
+    g.node.extend(kept)
+    return proto
+
+
+def is_onnx_model(path: str | Path) -> bool:
+    """Whether ``path`` names an ONNX model rather than a training checkpoint: an .onnx name (any case), or a file
+    whose bytes parse as an ONNX model with a graph (a protobuf starting with its ir_version field, 0x08: a
+    checkpoint starts with a zip's ``PK`` or a pickle's 0x80)."""
+    path = Path(path)
+    if path.suffix.lower() == ".onnx":
+        return True
+    try:
+        with path.open("rb") as f:
+            if f.read(1) != b"\x08":
+                return False
+        return len(onnx.load(str(path), load_external_data=False).graph.node) > 0
+    except Exception:  # not readable, not a protobuf, not ONNX: not an ONNX model (the checkpoint reader says what)
+        return False
+
+
 def dynamic_time_copy(src: str | Path, dst: str | Path, stream_window_frames: int | None = None) -> Path:
     """Copy of an exported model whose time axis is dynamic, optionally recommending a streaming window.
 
