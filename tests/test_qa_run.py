@@ -241,12 +241,13 @@ def test_model_fps_metadata_obeys_the_one_frame_rate_rule(tmp_path, capsys, fps,
 
 
 def test_model_fps_rule_is_the_clips_rule():
+    """One rule, in common.rates: the clip format and the model metadata use the same function."""
+    from b2h_robot.common import rates
     from b2h_robot.formats import clip
     from b2h_robot.model import metadata as md
 
-    assert md.FPS_RANGE == clip.FPS_RANGE
-    for v in (float("nan"), float("inf"), -float("inf"), 0.0, 0.999, 1.0, 30.0, 59.94, 1000.0, 1000.5, 1e6, -30.0):
-        assert md.fps_problem(v) == clip.fps_problem(v), v
+    assert clip.fps_problem is rates.fps_problem and md.fps_problem is rates.fps_problem
+    assert clip.FPS_RANGE is rates.FPS_RANGE
 
 
 # ------------------------------------------------------------------ lookahead: the bound of the model's window

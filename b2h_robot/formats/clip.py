@@ -16,15 +16,13 @@ from typing import Any
 
 import numpy as np
 
+from b2h_robot.common.rates import FPS_RANGE as FPS_RANGE  # the one frame-rate rule, re-exported here
+from b2h_robot.common.rates import fps_problem as fps_problem
 from b2h_robot.formats.files import NPY_MAGIC, ZIP_MAGIC, ClipFormatError, head_bytes, what_it_is_instead
 from b2h_robot.skeleton.joints import N_ARM, N_HAND
 
 CLIP_FORMAT_VERSION = 1
 
-#: The frame rates a motion file may have (fps, inclusive).  Motion capture rarely exceeds 480 fps and nothing
-#: below one frame a second is motion: a rate outside this range is a broken header or key (a BVH ``Frame Time``
-#: of 1e-300 s, an ``fps`` of 1e300), refused naming the file, the field and the value.
-FPS_RANGE = (1.0, 1000.0)
 
 
 
@@ -78,19 +76,6 @@ class Clip:
 
 
 _RESERVED = {"fps", "arms", "hands", "meta"}
-
-
-def fps_problem(value: Any) -> str | None:
-    """What is wrong with ``value`` as a frame rate, in the words of the rule (``must be a plausible frame rate, 1 to
-    1000 fps, got 0``), to follow the name of the file's field or of the option; None for a number in
-    :data:`FPS_RANGE`.  Every frame-rate check (files, ``--fps`` options) words its refusal with it."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return f"must be a number, got {value!r}"
-    lo, hi = FPS_RANGE
-    if lo <= value <= hi:  # NaN fails both
-        return None
-    shown = f"{value:g}" if isinstance(value, float) else str(value)  # an int too large for a float is shown as is
-    return f"must be a plausible frame rate, {lo:g} to {hi:g} fps, got {shown}"
 
 
 def check_fps(value: Any, where: str, field: str = "key 'fps'") -> float:

@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 from typing import Any
 
+from b2h_robot.common.rates import fps_problem
 from b2h_robot.skeleton import arm_input
 from b2h_robot.skeleton.joints import HAND_JOINTS, HANDS, JOINT_LAYOUT_VERSION
 
@@ -39,21 +40,6 @@ KEY_ARM_INPUT = "b2h.arm_input"
 KEY_OOD = "b2h.ood"
 
 _JSON_KEYS = (KEY_INPUT_LAYOUT, KEY_OUTPUT_LAYOUT, KEY_TRAINING_DATA, KEY_EVAL, KEY_CONFIG, KEY_OOD)
-
-#: The one frame-rate rule (:data:`b2h_robot.formats.clip.FPS_RANGE`, 1 to 1000 fps), which ``b2h.fps`` obeys as every
-#: clip's and ``--fps`` option's frame rate does; restated here because ``model/`` may not import ``formats/``
-#: (docs/architecture.md), and held equal to it, words included, by tests/test_qa_run.py.
-FPS_RANGE = (1.0, 1000.0)
-
-
-def fps_problem(value: float) -> str | None:
-    """What is wrong with ``value`` as a model's frame rate, in the words of
-    :func:`b2h_robot.formats.clip.fps_problem`; None for a rate in :data:`FPS_RANGE`."""
-    lo, hi = FPS_RANGE
-    if lo <= value <= hi:  # NaN fails both
-        return None
-    return f"must be a plausible frame rate, {lo:g} to {hi:g} fps, got {value:g}"
-
 
 SIXD_NOTE = "6D = first two columns of the local rotation matrix, [R[:,0], R[:,1]] (skeleton.rotations)"
 
