@@ -295,3 +295,18 @@ def test_eval_lookahead_is_checked_against_the_models_streaming_window_naming_th
         parse_lookaheads("0,32", window=32)
     with pytest.raises(ValueError, match=rf"--lookahead: must be an integer in \[0, {w - 1}\]"):
         streaming_predictors(HandGenerator(), [0, 64])
+
+
+def test_node_open_names_the_port_a_udp_source_got(tmp_path, capsys):
+    """udp://HOST:0 binds a free port: the node_open event names that port (it logged ':0', the name the source
+    had before it was opened)."""
+    import json
+
+    rc = main(["run", "--source", "udp://127.0.0.1:0?profile=nao", "--duration", "0.3", "--log-level", "info",
+               "--log-format", "json", "--sink", f"record:{tmp_path / 'r.npz'}"])  # fmt: skip
+    assert rc == 0
+    events = [json.loads(ln) for ln in capsys.readouterr().err.splitlines() if ln.startswith("{")]
+    opened = [e for e in events if e.get("event") == "node_open"]
+    assert len(opened) == 1
+    source = opened[0]["source"]
+    assert source.startswith("udp://127.0.0.1:") and not source.endswith(":0"), source

@@ -88,10 +88,14 @@ class StreamDriver:
     def __init__(self, source: Source, stream: StreamingInference) -> None:
         self.source = source
         self.stream = stream
-        self.name: str | None = source.name
         self.paced = bool(source.paced)
         self._pending: collections.deque[ArmFrame] = collections.deque()
         self._switch_interval: float | None = None
+
+    @property
+    def name(self) -> str | None:
+        """The source's name as it is now: a UDP source bound to port 0 names the port it got once open."""
+        return self.source.name
 
     def open(self) -> None:
         self.source.open()
