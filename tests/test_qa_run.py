@@ -310,3 +310,15 @@ def test_node_open_names_the_port_a_udp_source_got(tmp_path, capsys):
     assert len(opened) == 1
     source = opened[0]["source"]
     assert source.startswith("udp://127.0.0.1:") and not source.endswith(":0"), source
+
+
+@pytest.mark.parametrize(("argv", "words"), [
+    (["--duration", "-1"], "--duration must be a positive number of seconds, got -1"),
+    (["--duration", "nan"], "--duration must be a positive number of seconds, got nan"),
+    (["--rate", "500"], "--rate must be in [30, 120] Hz, got 500"),
+])
+def test_duration_and_rate_are_named_as_typed(tmp_path, capsys, argv, words):
+    """They read '--duration/--rate: duration_s must be ...' (the config field's name behind both options)."""
+    assert main(["run", "--sink", f"record:{tmp_path / 'r.npz'}", *argv]) == 2
+    err = capsys.readouterr().err
+    assert f"b2h-robot run: {words}" in err and "duration_s" not in err and not (tmp_path / "r.npz").exists()

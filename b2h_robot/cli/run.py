@@ -50,8 +50,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def _apply_overrides(cfg, args):
     import dataclasses
+    import math
 
     from b2h_robot.common.validate import ConfigError
+    from b2h_robot.node.loop import RATE_RANGE_HZ
 
     if args.source is not None:
         cfg.source = args.source
@@ -64,8 +66,13 @@ def _apply_overrides(cfg, args):
     if args.model is not None:
         cfg.model_path = args.model
     if args.duration is not None:
+        if not (math.isfinite(args.duration) and args.duration > 0):
+            raise ConfigError(f"--duration must be a positive number of seconds, got {args.duration:g}")
         cfg.loop = dataclasses.replace(cfg.loop, duration_s=args.duration)
     if args.rate is not None:
+        lo, hi = RATE_RANGE_HZ
+        if not (math.isfinite(args.rate) and lo <= args.rate <= hi):
+            raise ConfigError(f"--rate must be in [{lo:g}, {hi:g}] Hz, got {args.rate:g}")
         cfg.loop = dataclasses.replace(cfg.loop, rate_hz=args.rate)
     if args.lookahead is not None:
         cfg.stream = dataclasses.replace(cfg.stream, lookahead_frames=args.lookahead)
@@ -78,11 +85,11 @@ def _apply_overrides(cfg, args):
     # --lookahead: checked against the model's streaming window once the model is loaded (build_node), the bound that
     # applies; the rest of [stream] here
     stream = cfg.stream if args.lookahead is None else dataclasses.replace(cfg.stream, lookahead_frames=0)
-    for part, prefix in ((cfg.loop, "--duration/--rate"), (stream, "--lookahead")):
-        try:
-            part.validate()
-        except ValueError as e:
-            raise ConfigError(f"{prefix}: {e}") from None
+    cfg.loop.validate()  # --duration and --rate checked above: what is wrong here is the config file's
+    try:
+        stream.validate()
+    except ValueError as e:
+        raise ConfigError(f"--lookahead: {e}") from None
     return cfg
 
 

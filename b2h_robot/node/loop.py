@@ -72,7 +72,7 @@ class LoopConfig:
         if self.sync not in SYNC_MODES:
             raise ValueError(f"node.sync must be one of {SYNC_MODES}, got {self.sync!r}")
         if self.duration_s is not None and not (math.isfinite(self.duration_s) and self.duration_s > 0):
-            raise ValueError(f"duration_s must be a positive number of seconds, got {self.duration_s!r}")
+            raise ValueError(f"node.duration_s must be a positive number of seconds, got {self.duration_s!r}")
         if not (math.isfinite(self.status_every_s) and self.status_every_s >= 0):
             raise ValueError(f"node.status_every_s must be >= 0, got {self.status_every_s!r}")
 
