@@ -43,3 +43,29 @@ def test_run_drives_leap_on_the_virtual_bus_with_faults(tmp_path, gesture_clip):
     moved = np.ptp(np.array([[g[a.id] for a in profile.actuators] for g in goals]), axis=0)
     assert moved.max() > 20  # the hand did move with the gesture
     assert not any(s.torque_on for s in emu.servos)  # shutdown: rest, then torque off
+
+
+def test_the_status_line_counts_the_commands_an_unplugged_hand_missed(tmp_path, gesture_clip, capsys):
+    """The node's status line said dropped=0 while the servo sink dropped every tick of an unplugged bus (only the
+    sink's metrics had ticks_dropped): it now carries commands_dropped, the sinks' ticks without a command."""
+    import threading
+
+    profile = load_hand_profile("leap_right")
+    cfg = tmp_path / "node.toml"
+    cfg.write_text(f'[source]\nuri = "replay:{gesture_clip}"\n[node]\nstatus_every_s = 0.5\n')
+    with virtual_bus_for_profile(profile) as vb:
+        pull = threading.Timer(0.8, vb.unplug)
+        pull.start()
+        try:
+            rc = main(["run", "--config", str(cfg), "--source", f"replay:{gesture_clip}", "--sink",
+                       f"dynamixel:{vb.path}?hand=leap_right", "--duration", "2.5", "--log-level", "info",
+                       "--log-format", "json", "--metrics-out", str(tmp_path / "m.json")])  # fmt: skip
+        finally:
+            pull.cancel()
+    assert rc == 0  # the node keeps running without its hand (docs/bringup.md), and says so
+    status = [json.loads(ln) for ln in capsys.readouterr().err.splitlines()
+              if ln.startswith("{") and json.loads(ln).get("event") == "status"]  # fmt: skip
+    assert status and all("commands_dropped" in s for s in status)
+    m = json.loads((tmp_path / "m.json").read_text())["sinks"]["dynamixel:leap_right"]
+    assert m["ticks_dropped"]["disconnected"] > 0
+    assert status[-1]["commands_dropped"] > 0 and status[-1]["commands_dropped"] <= sum(m["ticks_dropped"].values())

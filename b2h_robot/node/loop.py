@@ -546,6 +546,10 @@ class Node:
     def _log_status(self, elapsed_s: float) -> None:
         c = self.metrics.counters
         e2e = self.metrics.stages.get("end_to_end")
+        extra = {}
+        not_sent = self._commands_not_sent()
+        if not_sent is not None:  # a servo hand's ticks without a command on the bus (unplugged, limp, overloaded)
+            extra["commands_dropped"] = not_sent
         log_event(
             "status",
             elapsed_s=round(elapsed_s, 3),
@@ -555,7 +559,21 @@ class Node:
             dropped=self._dropped(),
             e2e_p99_ms=None if e2e is None else round(e2e.quantile(0.99) * 1e3, 3),
             ood=self._ood().get("unfamiliarity"),
+            **extra,
         )
+
+    def _commands_not_sent(self) -> int | None:
+        """The ticks the servo sinks could not send a command for, all causes (their ``ticks_dropped``); None without
+        a servo sink.  ``dropped`` counts the input frames refused, not these."""
+        total = None
+        for s in self._opened:
+            try:
+                d = s.metrics().get("ticks_dropped")
+            except Exception:  # noqa: BLE001 - a status line never stops the node
+                continue
+            if isinstance(d, dict):
+                total = (total or 0) + int(sum(d.values()))
+        return total
 
     def _ood(self) -> dict[str, Any]:
         return self.driver.ood_summary()
