@@ -96,3 +96,10 @@ def test_a_recorder_that_got_no_frame_writes_nothing_and_says_so(tmp_path):
     s.write(_frame(0))
     s.close()
     assert load_clip(tmp_path / "r.npz").n_frames == 1 and "not_written" not in s.metrics()
+
+
+def test_hands_that_name_no_hand_are_refused():
+    for uri in ("record:x.npz?hands=,,", "record:x.npz?hands=%20", "record:x.npz?hand=,"):
+        with pytest.raises(UriError, match="names no hand"):
+            make_sink(uri)
+    assert make_sink("record:x.npz?hands=leap_right,").hands == ("leap_right",)

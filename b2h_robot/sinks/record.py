@@ -132,6 +132,10 @@ def from_uri(uri: str) -> Sink:
     p = parse_uri(uri, "record", {"hands": (str, ""), "hand": (str, "")})
     if not p.rest:
         raise UriError(f"{uri}: record needs a file path, e.g. record:out.npz")
+    for key in ("hands", "hand"):
+        raw = p.params[key]
+        if raw and not any(h.strip() for h in raw.split(",")):  # 'hands=,,' names no hand: a slip, not "none"
+            raise UriError(f"{uri}: parameter {key!r} names no hand, got {raw!r}; leave it out or give a profile name")
     names = [h for h in (p.params["hands"] + "," + p.params["hand"]).split(",") if h.strip()]
     if names:
         from b2h_robot.profiles import load_hand_profile
