@@ -285,7 +285,7 @@ def test_bench_checks_its_options_first(tmp_path, capsys):
         (["bench", "--runs", "0"], "--runs must be >= 1, got 0"),
         (["bench", "--warmup", "-1"], "--warmup must be >= 0, got -1"),
         (["bench", "--variants", "--variants-dir", str(afile)], f"--variants-dir {afile}: a file, expected a folder"),
-        (["bench", "--variants-dir", str(afile)], f"--variants-dir {afile}: a file, expected a folder"),
+        (["bench", "--variants-dir", str(afile)], f"--variants-dir {afile}: only with --variants"),
         (["bench", "--variants", "--variants-dir", str(afile / "sub")], "--variants-dir: cannot create the folder"),
     ]:
         argv = [*argv, "--model", str(tmp_path / "nope.onnx")]  # the options are checked before the model

@@ -151,8 +151,11 @@ def _bench(args: argparse.Namespace, made: CreatedFolders, scratch: Path) -> int
     if args.warmup < 0:
         raise ValueError(f"--warmup must be >= 0, got {args.warmup}")
     vdir = args.variants_dir
-    if vdir is not None and (args.variants or (vdir.exists() and not vdir.is_dir())):
-        check_variants_dir(vdir, made)  # before the timing; a file is refused even without --variants
+    if vdir is not None and not args.variants:  # it would be ignored: the variants are made only with --variants
+        raise ValueError(f"--variants-dir {vdir}: only with --variants (the folder keeps the variant models it "
+                         "writes); add --variants or leave --variants-dir out")  # fmt: skip
+    if vdir is not None:
+        check_variants_dir(vdir, made)  # before the timing
     gen = open_generator(args.model, intra_op_threads=1)
     w = gen.window_frames
     rng = np.random.default_rng(0)
