@@ -260,3 +260,22 @@ def test_export_and_bench_help_describe_the_shipped_models(capsys):
     assert "bonedirs-v1" in export.DESCRIPTION and "32 frames" in export.DESCRIPTION
     assert "64-frame window on" not in bench.HELP and "full trained window" in bench.HELP
     assert "stream_window_frames" in bench.DESCRIPTION and "removed at the end" in bench.DESCRIPTION
+
+
+def test_scores_only_refuses_the_options_it_would_ignore(tmp_path, capsys):
+    """export --scores-only with --fp16-weights / --stream-window / --ood-data wrote the scores and silently did
+    nothing else."""
+    import shutil
+
+    from b2h_robot.cli.main import main as cli_main
+
+    model = shutil.copy(SMALL_MODEL, tmp_path / "m.onnx")
+    before = Path(model).read_bytes()
+    scores = tmp_path / "s.json"
+    scores.write_text('{"label": "x", "model_mm": 1.0}')
+    for extra, named in ((["--fp16-weights"], "--fp16-weights"), (["--stream-window", "32"], "--stream-window"),
+                         (["--ood-data", str(tmp_path)], "--ood-data")):  # fmt: skip
+        assert cli_main(["export", str(model), "--scores-only", "--scores", str(scores), *extra]) == 2
+        err = capsys.readouterr().err
+        assert f"--scores-only writes the scores and nothing else: {named} would be ignored" in err, err
+    assert Path(model).read_bytes() == before

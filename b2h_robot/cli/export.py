@@ -176,6 +176,12 @@ def run(args: argparse.Namespace) -> int:
     )
 
     _check_out(args)
+    if args.scores_only:  # the options first, before any file is read
+        ignored = [o for o, v in (("--fp16-weights", args.fp16_weights), ("--stream-window", args.stream_window),
+                                  ("--ood-data", args.ood_data)) if v]  # fmt: skip
+        if ignored:  # each would be left undone: --scores-only writes the scores and nothing else
+            raise ValueError(f"--scores-only writes the scores and nothing else: {', '.join(ignored)} would be "
+                             "ignored; run them as a separate export")  # fmt: skip
     scores = _load_scores(args.scores) if args.scores else None
     if args.scores_only:
         if scores is None:
