@@ -358,7 +358,7 @@ def test_node_metrics_and_recording_report_the_prior_per_tick(ood_model, tmp_pat
     assert u.shape == (m["frames_out"],) and u[0] == 1.0 and u[-1] > 0.95 and np.all(u[210:300] < 0.05)
 
 
-def test_export_fits_statistics_for_an_old_model_from_its_training_clips(tmp_path):
+def test_export_fits_statistics_for_an_old_model_from_its_training_clips(tmp_path, capsys):
     pytest.importorskip("torch", reason="b2h-robot export needs the train extra")
 
     from b2h_robot.cli.main import main
@@ -371,6 +371,7 @@ def test_export_fits_statistics_for_an_old_model_from_its_training_clips(tmp_pat
     old = _without_ood(HandGenerator().path, tmp_path / "old.onnx")
     assert HandGenerator(old).ood is None
     assert main(["export", str(old), "--ood-data", str(tmp_path / "train"), "--out", str(tmp_path / "new.onnx")]) == 0
+    assert "note: b2h.ood fitted on only 64 windows of 64 frames (16 to calibrate" in capsys.readouterr().err
     g = HandGenerator(tmp_path / "new.onnx")
     assert HandGenerator(old).ood is None  # --out leaves the source alone
     assert g.ood is not None and g.ood.channels == g.in_dim and "every fifth" in g.ood.calibration

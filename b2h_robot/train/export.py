@@ -185,6 +185,10 @@ def export_checkpoint(ckpt: str | Path, out: str | Path, eval_scores: dict[str, 
     return path
 
 
+#: Fewer fitting windows than this get a note from :func:`update_ood_stats` (the shipped models': 20 000).
+FEW_OOD_WINDOWS = 500
+
+
 def update_ood_stats(path: str | Path, train_paths: list[str | Path], out: str | Path | None = None) -> Path:
     """Fit the out-of-distribution statistics of a model from its training clips and write ``b2h.ood``.
 
@@ -216,6 +220,10 @@ def update_ood_stats(path: str | Path, train_paths: list[str | Path], out: str |
         (cal if i % 5 == 4 else fit).extend(x[s : s + w] for s in starts)
     if len(fit) < 2:
         raise ValueError(f"{train_paths}: fewer than 2 windows of {w} frames to fit the OOD statistics on")
+    if len(fit) < FEW_OOD_WINDOWS:
+        print(f"note: b2h.ood fitted on only {len(fit)} windows of {w} frames ({len(cal)} to calibrate; the shipped "
+              "models' on 20 000): its distances, and so the easing toward the relaxed hand, will be noisy; give "
+              "more of the model's training clips", file=sys.stderr)  # fmt: skip
     xf = np.stack(fit).astype(np.float64)
     flat = xf.reshape(-1, xf.shape[-1])
     mean_x, std_x = flat.mean(0), np.maximum(flat.std(0), 1e-3)
