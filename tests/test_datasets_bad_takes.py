@@ -39,6 +39,9 @@ def _spoil(bad: Path, how: str) -> None:
         (bad / "full_hands2.npy").write_bytes(raw[: len(raw) // 2])
     elif how == "windows":
         np.save(bad / "full_hands2.npy", np.load(bad / "full_hands2.npy")[:-1])
+    elif how == "flat":  # frames, not windows: (N, C) read as a window count mismatch before
+        np.save(bad / "full_bodies2.npy", np.zeros((6, 36), np.float32))
+        np.save(bad / "full_hands2.npy", np.zeros((6, 252), np.float32))
     elif how == "shape":
         np.save(bad / "full_hands2.npy", np.zeros((6, 64, 100), np.float32))
     elif how == "none":
@@ -58,7 +61,8 @@ def _spoil(bad: Path, how: str) -> None:
     [
         ("empty", "full_bodies2.npy", "an empty file"),
         ("truncated", "full_hands2.npy", "not a readable"),
-        ("windows", "train", "full_bodies2.npy has windows (6, 64) but full_hands2.npy has (5, 64)"),
+        ("windows", "full_hands2.npy", "5 windows of 64 frames, but full_bodies2.npy holds 6 of 64"),
+        ("flat", "full_bodies2.npy", "expected windows of shape (N, T, 36), got shape (6, 36)"),
         ("shape", "full_hands2.npy", "expected shape (N, T, 252)"),
         ("none", "full_bodies2.npy", "no windows"),
         ("missing", "full_hands2.npy", "file not found"),

@@ -108,5 +108,5 @@ def test_errors_name_the_file(tmp_path):
     root = _release(tmp_path / "r", windows=(4,))
     bad = root / "spk0" / "train" / "full_hands2.npy"
     np.save(bad, np.zeros((3, 64, 252), np.float32))
-    with pytest.raises(ClipFormatError, match="but full_hands2.npy has"):
+    with pytest.raises(ClipFormatError, match="full_hands2.npy: 3 windows of 64 frames, but full_bodies2.npy holds 4"):
         Body2HandsMmap.open([root])

@@ -115,6 +115,20 @@ def body2hands_candidates(p: Path) -> list[Path]:
     return sorted(f.parent for f in found)
 
 
+def pair_problem(bodies_shape: tuple[int, ...], hands_shape: tuple[int, ...]) -> tuple[str, str] | None:
+    """What is wrong with a take's two arrays taken together, as ``(file name, what)``: each must hold windows,
+    ``(N, T, C)``, and the two the same number of windows of the same length; None when they do.  (The channels
+    are the readers' to check: :func:`arms_from_b2h`, :func:`hands_from_b2h`.)"""
+    for name, shape, channels in (("full_bodies2.npy", bodies_shape, "36"),
+                                  ("full_hands2.npy", hands_shape, str(N_ADAM_HAND_JOINTS * 6))):  # fmt: skip
+        if len(shape) != 3:
+            return name, f"expected windows of shape (N, T, {channels}), got shape {tuple(shape)}"
+    if bodies_shape[:2] != hands_shape[:2]:
+        return "full_hands2.npy", (f"{hands_shape[0]} windows of {hands_shape[1]} frames, but full_bodies2.npy "
+                                   f"holds {bodies_shape[0]} of {bodies_shape[1]}: the two files must pair up")
+    return None
+
+
 def body2hands_problem(folder: Path) -> tuple[Path, str] | None:
     """Why the Body2Hands take ``folder`` cannot be used, as ``(file, what is wrong)``; None when it can.
 
@@ -133,8 +147,9 @@ def body2hands_problem(folder: Path) -> tuple[Path, str] | None:
     for f, arr in zip(("full_bodies2.npy", "full_hands2.npy"), arrays, strict=True):
         if arr.ndim == 3 and arr.shape[0] == 0:
             return folder / f, f"no windows (shape {arr.shape})"
-    if bodies.shape[:2] != hands.shape[:2]:
-        return folder, f"full_bodies2.npy has windows {bodies.shape[:2]} but full_hands2.npy has {hands.shape[:2]}"
+    problem = pair_problem(bodies.shape, hands.shape)
+    if problem is not None:
+        return folder / problem[0], problem[1]
     for f, arr, check in (("full_bodies2.npy", bodies, arms_from_b2h), ("full_hands2.npy", hands, hands_from_b2h)):
         try:
             check(np.asarray(arr[:1]), str(folder / f))  # the reader's checks (shape, values), on one window
@@ -205,10 +220,9 @@ def read_body2hands_dir(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         path = path.parent
     bodies = _load(path / "full_bodies2.npy")
     hands = _load(path / "full_hands2.npy")
-    if bodies.shape[:2] != hands.shape[:2]:
-        raise ClipFormatError(
-            f"{path}: full_bodies2.npy has windows {bodies.shape[:2]} but full_hands2.npy has {hands.shape[:2]}"
-        )
+    problem = pair_problem(bodies.shape, hands.shape)
+    if problem is not None:
+        raise ClipFormatError(f"{path / problem[0]}: {problem[1]}")
     arms = arms_from_b2h(bodies, str(path / "full_bodies2.npy"))
     hand = hands_from_b2h(hands, str(path / "full_hands2.npy"))
     return arms.astype(np.float32), hand.astype(np.float32)

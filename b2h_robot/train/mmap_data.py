@@ -32,7 +32,13 @@ from b2h_robot.evaluate.dataset import (
     hands_to_6d,
     split_clips,
 )
-from b2h_robot.formats.body2hands import arms_from_b2h, body2hands_takes, hands_from_b2h, listed_takes
+from b2h_robot.formats.body2hands import (
+    arms_from_b2h,
+    body2hands_takes,
+    hands_from_b2h,
+    listed_takes,
+    pair_problem,
+)
 from b2h_robot.formats.clip import ClipFormatError
 from b2h_robot.formats.datasets import mmap_needs_a_root
 from b2h_robot.skeleton import arm_input as arm_input_mod
@@ -203,10 +209,9 @@ class Body2HandsMmap:
         for d in folders:
             speaker = d.parent.name if d.name in ("train", "test", "val") else d.name
             b, h = open_mmap(d / "full_bodies2.npy"), open_mmap(d / "full_hands2.npy")
-            if b.shape[:2] != h.shape[:2]:
-                raise ClipFormatError(
-                    f"{d}: full_bodies2.npy has windows {b.shape[:2]} but full_hands2.npy has {h.shape[:2]}"
-                )
+            problem = pair_problem(b.shape, h.shape)
+            if problem is not None:
+                raise ClipFormatError(f"{d / problem[0]}: {problem[1]}")
             sa = SpeakerArrays(folder=d, speaker=speaker, bodies=b, hands=h, arm_input=arm_input_mod.check(arm_input))
             if cache_dir is not None:
                 _attach_cache(sa, Path(cache_dir) / f"{len(speakers):02d}_{speaker}", build=build_cache)
