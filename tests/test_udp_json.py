@@ -77,6 +77,24 @@ def test_joints_payload_through_the_nao_profile():
     assert src.counters.rejected["unknown_joint"] == 1  # HeadYaw is not an arm joint of the profile
 
 
+def test_a_joints_message_naming_no_known_joint_is_no_frame():
+    """{"joints": {}} and a message of another robot's joint names only were frames: they kept a stalled stream
+    looking live with the last pose."""
+    src, tx = _open("udp://127.0.0.1:0?profile=nao")
+    try:
+        zero = {j: 0.0 for j in load_arm_profile("nao").robot_joints}
+        tx.sendto(json.dumps({"t": 1.0, "joints": zero}).encode(), src.address)
+        tx.sendto(json.dumps({"t": 1.1, "joints": {}}).encode(), src.address)
+        tx.sendto(json.dumps({"t": 1.2, "joints": {"HeadYaw": 0.3, "l_shoulder_pitch": 0.1}}).encode(), src.address)
+        tx.sendto(json.dumps({"t": 1.3, "joints": {"LElbowRoll": -0.5}}).encode(), src.address)
+        frames = _poll(src, 2)
+    finally:
+        tx.close()
+        src.close()
+    assert len(frames) == 2 and [f.t_s for f in frames] == [1.0, 1.3]
+    assert src.counters.rejected["no_known_joint"] == 2 and src.counters.rejected["unknown_joint"] == 2
+
+
 def test_reachy_profile_zero_hangs_and_pitch_raises_forward():
     p = load_arm_profile("reachy")
     zero = {j: 0.0 for j in p.robot_joints}

@@ -6,14 +6,15 @@ Two payloads:
 - ``{"t": seconds, "joints": {"<robot joint>": radians, ...}}``: the robot's own arm joints, mapped
   through an arm profile (``?profile=nao`` or a path; see docs/arm-profiles.md).  Joints a message
   omits keep their last value; names the profile does not know are ignored and counted
-  (``unknown_joint``).
+  (``unknown_joint``); a message naming none that it knows (``{}`` too) is no frame (``no_known_joint``), so that
+  a sender speaking another robot's names does not keep a stalled stream looking live.
 
 ``t`` is the sender's clock in seconds (any origin, at most :data:`MAX_ABS_T_S` from it: a Unix time fits, a time
 in ms or ns since the epoch, or a number like 1e308, which no clock keeps, is ``bad_t``); the node maps it onto its
 own clock.  Every
 datagram that cannot be used is dropped and counted by reason (``oversized``, ``not_utf8``,
 ``bad_json``, ``not_object``, ``bad_t``, ``bad_arms``, ``bad_joints``, ``non_finite``,
-``no_arm_profile``, ``ambiguous``, ``no_payload``); the socket never blocks.
+``no_arm_profile``, ``no_known_joint``, ``ambiguous``, ``no_payload``); the socket never blocks.
 
 URI: ``udp://HOST:PORT?profile=NAME_OR_PATH&max_datagram_bytes=N`` (default 127.0.0.1:9870).
 """
@@ -145,6 +146,8 @@ class UdpJsonSource(UdpSource):
                 update[k] = float(v)
             else:
                 self.counters.reject("unknown_joint")
+        if not update:  # nothing the profile knows: not a pose, and it must not keep a stalled stream looking live
+            raise _Reject("no_known_joint")
         self._state.update(update)
         return self.profile.to_canonical(self._state)
 
