@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import stat
+
 from b2h_robot.node.config import NodeConfig
 from b2h_robot.node.lookahead import check_lookahead
 from b2h_robot.node.loop import Node, PlannedDriver, StreamDriver
@@ -35,19 +38,38 @@ def build_node(cfg: NodeConfig, *, generator=None, lookahead_option: str = "stre
         driver = PlannedDriver(motion, speed=speed, loop=source.loop, paced=source.paced)
     else:
         driver = StreamDriver(source, StreamingInference(gen, cfg.stream, metrics=metrics, rate_hz=cfg.loop.rate_hz))
-    sinks = []
+    sinks: list = []
+    uris: list[str] = []
     for uri in cfg.sinks:
         sink = make_sink(uri)
-        twin = next((s for s in sinks if s.name == sink.name or _same_target(s, sink)), None)
-        if twin is not None:  # two writers to one bus or one file: the servos get two command streams
-            raise ValueError(f"sinks: {uri!r} drives what {twin.name!r} already does (the same bus port, hand "
-                             "or file); give each sink once")  # fmt: skip
+        i = next((i for i, s in enumerate(sinks) if s.name == sink.name or _same_target(s, sink)), None)
+        if i is not None:  # two writers to one bus or one file: the servos get two command streams
+            twin = sinks[i]
+            raise ValueError(f"sinks: {uri!r} drives what {uris[i]!r} ({twin.name}) already does (the same bus "
+                             "port, under any name, hand or file); give each sink once")  # fmt: skip
         sink.set_rate(cfg.loop.rate_hz)
         sinks.append(sink)
+        uris.append(uri)
     return Node(driver, sinks, cfg.loop, metrics=metrics)
 
 
 def _same_target(a: object, b: object) -> bool:
-    """Whether two sinks write to the same serial port (two buses on one port would interleave their packets)."""
+    """Whether two sinks write to the same serial port (two buses on one port would interleave their packets),
+    however the port is named: ``/dev/ttyUSB0`` and a ``/dev/serial/by-id/...`` link to it are one port."""
     pa, pb = getattr(getattr(a, "bus", None), "path", None), getattr(getattr(b, "bus", None), "path", None)
-    return pa is not None and pa == pb
+    if pa is None or pb is None:
+        return False
+    return pa == pb or port_identity(pa) == port_identity(pb)
+
+
+def port_identity(path: str | os.PathLike) -> tuple:
+    """What a port path names: the device number of a character device (however it is reached), else the file
+    (``st_dev``, ``st_ino``) of one that exists, else the path with its links resolved."""
+    real = os.path.realpath(os.fspath(path))
+    try:
+        st = os.stat(real)
+    except OSError:
+        return ("path", real)
+    if stat.S_ISCHR(st.st_mode):
+        return ("chr", st.st_rdev)
+    return ("file", st.st_dev, st.st_ino)
