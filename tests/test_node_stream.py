@@ -435,3 +435,14 @@ def test_speculate_on_the_worker_thread_and_its_limits(gen):
         StreamingInference(OneWindowOnly(), StreamConfig(speculate=True), rate_hz=60.0)
     s = StreamingInference(OneWindowOnly(), StreamConfig(), rate_hz=60.0)  # "auto": off, the plain fade
     assert (s.cfg.speculate, s.cfg.blend_ticks) == (False, 2)
+
+
+def test_infer_every_ticks_has_an_upper_bound():
+    """1000 ticks between windows (16 s at 60 Hz: hands frozen) was accepted."""
+    from b2h_robot.node.stream import MAX_INFER_EVERY_TICKS
+
+    for bad in (-1, MAX_INFER_EVERY_TICKS + 1, 1000, True, 2.0):
+        with pytest.raises(ValueError, match=r"stream.infer_every_ticks must be an integer from 1 to 120 \(0 = auto"):
+            StreamConfig(infer_every_ticks=bad).validate()
+    for ok in (0, 1, 4, MAX_INFER_EVERY_TICKS):
+        StreamConfig(infer_every_ticks=ok).validate()

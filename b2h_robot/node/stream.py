@@ -106,6 +106,10 @@ MAX_HISTORY_SAMPLES = 60_000
 MODEL_ERROR_LOG_EVERY_S = 5.0
 
 
+#: The most ticks between two windows (``infer_every_ticks``): a window every 2 s at 60 Hz.
+MAX_INFER_EVERY_TICKS = 120
+
+
 @dataclass
 class StreamConfig:
     lookahead_frames: int = 4
@@ -135,8 +139,11 @@ class StreamConfig:
         if not isinstance(self.lookahead_frames, int) or not 0 <= self.lookahead_frames < window_frames:
             raise bad("lookahead_frames", f"must be an integer in [0, {window_frames - 1}] (below the model's "
                                           "streaming window, checked again against it when the node starts)")
-        if not isinstance(self.infer_every_ticks, int) or self.infer_every_ticks < 0:
-            raise bad("infer_every_ticks", "must be an integer >= 1 (0 = auto)")
+        k = self.infer_every_ticks
+        if isinstance(k, bool) or not isinstance(k, int) or not 0 <= k <= MAX_INFER_EVERY_TICKS:
+            raise bad("infer_every_ticks", f"must be an integer from 1 to {MAX_INFER_EVERY_TICKS} (0 = auto; "
+                                           f"{MAX_INFER_EVERY_TICKS} is a window every 2 s at 60 Hz: beyond, the "
+                                           "hands would hold still for seconds)")  # fmt: skip
         b = self.blend_ticks
         if isinstance(b, bool) or not isinstance(b, (int, float)) or not math.isfinite(b) or not (b == 0 or b >= 1):
             raise bad("blend_ticks", "must be a number of ticks >= 1 (1 = no blending; 0 = auto)")
