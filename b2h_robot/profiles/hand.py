@@ -22,7 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from b2h_robot.bus.family import FAMILIES, MAX_SERVO_ID, SERVO_PROTOCOLS
+from b2h_robot.bus.family import FAMILIES, MAX_SERVO_ID, SERVO_PROTOCOLS, ServoFamily
+from b2h_robot.bus.tables import encode_value
 from b2h_robot.common.validate import ConfigError, Fields, read_toml
 from b2h_robot.resources import resource_dir
 from b2h_robot.skeleton.joints import FINGERS
@@ -355,6 +356,7 @@ def _parse(raw: dict, path: Path) -> HandProfile:
     if not sim_only and not acts_raw:
         raise c.fail("actuators", "a hardware profile needs at least one actuator", acts_raw)
     actuators: list[Actuator] = []
+    own_regs: list[set[str]] = []  # the register names each actuator sets itself (the rest: actuator_defaults)
     act_fields = {
         "id", "model", "model_number", "ticks_per_turn", "zero_ticks", "direction", "current_limit_ma",
         "registers", "coupling", "joint", "offset_rad", "min_ticks", "max_ticks", "firmware_version", "note",
@@ -368,6 +370,7 @@ def _parse(raw: dict, path: Path) -> HandProfile:
         a = dict(defaults)
         regs = dict(defaults.get("registers", {}))
         regs.update(a0.get("registers", {}))
+        own_regs.append(set(a0.get("registers", {})))
         a.update(a0)
         a["registers"] = regs
         aid = c.get(a, "id", pre, int)
@@ -440,6 +443,11 @@ def _parse(raw: dict, path: Path) -> HandProfile:
                     f"joint limits reach ticks {min(t1, t2):.0f}..{max(t1, t2):.0f}, outside "
                     f"[{a.min_ticks}, {a.max_ticks}]",
                 )
+            if protocol in FAMILIES:
+                goal_lo = max(a.min_ticks, int(np.rint(min(t1, t2))))
+                goal_hi = min(a.max_ticks, int(np.rint(max(t1, t2))))
+                _check_registers(c, f"actuators[{r}] (id {a.id})", a, FAMILIES[protocol], goal_lo, goal_hi,
+                                 own_regs[r])  # fmt: skip
 
     # ---- sim
     sim_t = c.get(raw, "sim", "", dict)
@@ -521,6 +529,89 @@ def _parse(raw: dict, path: Path) -> HandProfile:
         actuators=tuple(actuators), sim=sim, retarget=retarget, limit_margin_rad=margin, source_path=path,
         sources=tuple(srcs), _coupling=C, _offsets=offsets, open_tolerance_rad=open_tol,
     )  # fmt: skip
+
+
+#: ``operating_mode`` values under which the node's goal positions are obeyed, by control table (the manuals):
+#: Dynamixel X 3 = position, 4 = extended position, 5 = current-based position (the LEAP Hand's); Feetech STS
+#: 0 = position servo (1 speed, 2 PWM and 3 step mode ignore goal positions).  The SCS series has no such register.
+POSITION_MODES: dict[str, dict[int, str]] = {
+    "dynamixel_x": {3: "position", 4: "extended position", 5: "current-based position"},
+    "feetech_sts": {0: "position servo"},
+}
+#: registers the bus itself owns: a profile setting them would change the servo's ID or baud under the bus, or
+#: fight the torque / goal / EEPROM-lock sequence of bring-up
+BUS_OWNED_REGISTERS = ("id", "baud_rate", "protocol_type", "torque_enable", "goal_position", "lock")
+#: limit registers that leave the servo unable to move (or to hold) at 0: they must be positive
+POSITIVE_REGISTERS = ("velocity_limit", "current_limit", "pwm_limit", "max_torque_limit", "torque_limit")
+
+
+def _check_registers(c: Fields, pre: str, a: Actuator, fam: ServoFamily, goal_lo: int, goal_hi: int,
+                     own: set[str]) -> None:  # fmt: skip
+    """An actuator's ``registers`` against its model's control table and the node's needs (docs/hands.md).
+
+    ``goal_lo..goal_hi``: the goal ticks the joint limits reach; ``own``: the names the actuator sets itself
+    (the others come from ``[actuator_defaults]``, and the message says so).
+    """
+    table = fam.model(a.model).table
+
+    def where(rk: str) -> str:
+        return f"{pre}.registers.{rk}" if rk in own else f"actuator_defaults.registers.{rk} (for {pre})"
+
+    names: dict[str, str] = {}  # canonical name -> the profile's spelling
+    for rk, rv in a.registers.items():
+        fld = where(rk)
+        if rk not in table:
+            known = sorted(r.name for r in table.registers if r.writable and r.name not in BUS_OWNED_REGISTERS)
+            raise c.fail(fld, f"no register of that name in the {a.model}'s control table ({table.family}); "
+                              f"writable registers: {known}", rk)  # fmt: skip
+        reg = table[rk]
+        if reg.name in names:
+            raise c.fail(fld, f"register {reg.name} is set twice (also as {names[reg.name]!r})", rv)
+        names[reg.name] = rk
+        if not reg.writable:
+            raise c.fail(fld, f"register {reg.name} is read-only", rv)
+        if reg.name in BUS_OWNED_REGISTERS:
+            raise c.fail(fld, f"register {reg.name} is set by the bus itself, not by a profile", rv)
+        if reg.lo is not None and reg.hi is not None and not reg.lo <= rv <= reg.hi:
+            raise c.fail(fld, f"out of the register's range {reg.lo}..{reg.hi}", rv)
+        try:
+            encode_value(reg, rv)  # sign-magnitude: refuses a magnitude past the sign bit
+            bits = 8 * reg.size
+            if not (-(1 << (bits - 1)) <= rv < (1 << (bits - 1)) if reg.encoding == "s" else rv < (1 << bits)):
+                raise ValueError
+        except ValueError:
+            raise c.fail(fld, f"does not fit the {reg.size}-byte register ({reg.encoding} encoding)", rv) from None
+        if reg.name in POSITIVE_REGISTERS and rv <= 0:
+            raise c.fail(fld, "must be positive (0 leaves the servo unable to move)", rv)
+        if reg.name == "operating_mode":
+            modes = POSITION_MODES.get(table.family, {})
+            if rv not in modes:
+                allowed = ", ".join(f"{k} ({v})" for k, v in modes.items())
+                raise c.fail(fld, f"the node drives goal positions: expected a position-control mode, {allowed}", rv)
+
+    def value(name: str) -> tuple[str, int]:
+        spelled = names.get(name)
+        return (spelled, a.registers[spelled]) if spelled is not None else (name, table[name].default)
+
+    if "min_position_limit" in table and ("min_position_limit" in names or "max_position_limit" in names):
+        (lo_k, lo_v), (hi_k, hi_v) = value("min_position_limit"), value("max_position_limit")
+        if lo_v > goal_lo:
+            raise c.fail(where(lo_k), f"the hardware limit must let the joints reach tick {goal_lo} "
+                                                    f"(joint limits reach {goal_lo}..{goal_hi})", lo_v)  # fmt: skip
+        if hi_v < goal_hi:
+            raise c.fail(where(hi_k), f"the hardware limit must let the joints reach tick {goal_hi} "
+                                                    f"(joint limits reach {goal_lo}..{goal_hi})", hi_v)  # fmt: skip
+    creg = fam.goal_current_register
+    if creg is not None and a.current_limit_ma is not None:  # written to the goal current register at bring-up
+        raw, hi = fam.goal_current_raw(a.current_limit_ma), table[creg].hi
+        lim_k, lim_v = value("current_limit") if "current_limit" in table else (None, None)
+        per = fam.current_ma_per_unit
+        if hi is not None and raw > hi:
+            what = f"the {a.model}'s {creg} register takes at most {hi} ({hi * per:g} mA)"
+            raise c.fail(f"{pre}.current_limit_ma", what, a.current_limit_ma)
+        if lim_v is not None and raw > lim_v:
+            what = f"above the servo's current_limit register ({lim_k} = {lim_v}, {lim_v * per:g} mA)"
+            raise c.fail(f"{pre}.current_limit_ma", what, a.current_limit_ma)
 
 
 def _parse_source(c: Fields, fld: str, s: Any) -> list[tuple[int, int, int]]:
