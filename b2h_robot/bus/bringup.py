@@ -258,19 +258,14 @@ class BringUp:
                 goals[self.ids[i]] = int(np.clip(fresh[i], self._tick_lo[i], self._tick_hi[i]))
         if ramping:
             self._start_ramps(ramping, where, q_meas, q_target)
-        self._send_goals(goals, "hold")
+        t_hold = self._send_goals(goals, "hold")
+        # the rate limiter restarts from where these servos are (their ramp target while being eased in), at the
+        # time that hold went out (not the time of the last tick: QA saw that license a 10x step)
+        q_now = np.clip(q_target, p.lower_rad, p.upper_rad)
+        self._restart_limiter(sorted({j for i in idx for j in self._act_joints[i]}), q_now, t_hold)
         for i in idx:
             self.port.write(self.ids[i], self.models[i], "torque_enable", 1)
             self.motors[i].goal_ticks = goals[self.ids[i]]
-        # the rate limiter restarts from where these servos are (their ramp target while being eased in)
-        q_now = np.clip(q_target, p.lower_rad, p.upper_rad)
-        if self._q_last is None:
-            self._q_last = q_now
-        else:
-            joints = sorted({j for i in idx for j in self._act_joints[i]})
-            self._q_last = self._q_last.copy()
-            self._q_last[joints] = q_now[joints]
-        self._t_last = self.clock()
 
     def _same_value_note(self, idx: list[int], fresh: dict[int, int]) -> str | None:
         vals = {fresh[i] for i in idx if i in fresh}
@@ -371,7 +366,7 @@ class BringUp:
         """Hold the group where it is now (inside), restore its speed register, hand it to the rate limiter."""
         p = self.profile
         goals = {self.ids[k]: int(ticks[k]) for k in g}
-        self._send_goals(goals, "hold")
+        t_hold = self._send_goals(goals, "hold")
         reg, _unit = self._speed_register()
         for k in g:
             self.port.write(self.ids[k], self.models[k], reg, self._speed_default(k))
@@ -380,9 +375,9 @@ class BringUp:
             self.motors[k].outside_rad = 0.0
         q = np.clip(p.joints_from_ticks(ticks), p.lower_rad, p.upper_rad)
         joints = sorted({j for k in g for j in self._act_joints[k]})
-        if self._q_last is not None:
-            self._q_last = self._q_last.copy()
-            self._q_last[joints] = q[joints]
+        # the next tick's step is measured from this hold and the time it went out (it used to be from the last
+        # tick's time: a stale dt, up to max_step_dt_s, licensed a 0.3 rad step 5 ms after the hold)
+        self._restart_limiter(joints, q, t_hold)
         log.warning("%s: %s inside the limits now, after %.1f s; following commands again", self._where(),
                     ", ".join(self._names(k) for k in g), time.monotonic() - min(self._t_ramp0[k] for k in g))
 

@@ -221,7 +221,9 @@ class HandBus(BringUp):
         # joint speed -> servo speed: |dq_j/dt| <= sum_i |C+_ji| * v_servo, so v_servo = v / max_j sum_i |C+_ji|
         self._servo_speed_factor = 1.0 / float(np.abs(np.linalg.pinv(profile._coupling)).sum(1).max())
         self._q_last: np.ndarray | None = None
-        self._t_last: float | None = None
+        # when each joint's last goal went out (one float after a tick's Sync Write of every servo; per joint after
+        # a hold write of some of them): the next step of a joint is limited by the time since ITS last goal
+        self._t_last: float | np.ndarray | None = None
         self._t_reconnect = 0.0
         self._t_probe = 0.0
         self._probe_rr = 0
@@ -252,7 +254,8 @@ class HandBus(BringUp):
         if np.any(qc != q):
             self.counters.clamped_joint += 1
         if self._q_last is not None:
-            dt = 0.0 if self._t_last is None else min(max(t_s - self._t_last, 0.0), self.options.max_step_dt_s)
+            dt = 0.0 if self._t_last is None else np.clip(t_s - np.asarray(self._t_last, dtype=np.float64), 0.0,
+                                                          self.options.max_step_dt_s)  # fmt: skip
             step = p.velocity_cap_rad_s * self.options.rate_limit_margin * dt
             ql = np.clip(qc, self._q_last - step, self._q_last + step)
             if np.any(ql != qc):
@@ -349,13 +352,35 @@ class HandBus(BringUp):
             self.port.write(sid, m, n, v)
 
 
-    def _send_goals(self, goals: dict[int, int], kind: str, t_s: float | None = None) -> None:
-        """One Sync Write of goal positions; a "hold" (not a tick's command) is counted in hold_writes."""
+    def _send_goals(self, goals: dict[int, int], kind: str, t_s: float | None = None) -> float:
+        """One Sync Write of goal positions; a "hold" (not a tick's command) is counted in hold_writes.
+
+        Returns the bus-clock time it went out (what the rate limiter must restart from).
+        """
         t = self.clock() if t_s is None else t_s
         self.port.sync_write(self.table, "goal_position", goals)
         self.goal_log.append((t, kind, goals))
         if kind == "hold":
             self.counters.hold_writes += 1
+        return t
+
+    def _restart_limiter(self, joints: list[int], q: np.ndarray, t_s: float) -> None:
+        """After a hold write of some servos: their joints' last command is ``q`` (joints), sent at ``t_s``.
+
+        Every goal Sync Write that is not a tick's (hold at engage, end of an ease-in, revival) must come
+        through here, or the next tick's step would be licensed by the time since an older write.
+        """
+        n = self.profile.n_joints
+        if self._q_last is None:
+            self._q_last = np.array(q, dtype=np.float64).copy()
+            self._t_last = np.full(n, t_s)
+            return
+        self._q_last = self._q_last.copy()
+        self._q_last[joints] = q[joints]
+        t_last = np.broadcast_to(np.asarray(t_s if self._t_last is None else self._t_last, dtype=np.float64), (n,))
+        t_last = t_last.copy()
+        t_last[joints] = t_s
+        self._t_last = t_last
 
     def close(self) -> None:
         """Move to rest, torque off, close the port. Safe to call twice."""

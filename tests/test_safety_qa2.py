@@ -1,0 +1,109 @@
+"""QA round 2 safety findings on the byte-exact virtual bus: the goal stream never outruns the velocity caps
+after a servo was eased in or came back (checked against the bus's own send times), the operator's stop
+ends an ease-in at open, and a stop while the bus is unplugged is reported (rest and torque-off not sent).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("dynamixel_sdk", reason="dynamixel-sdk (the 'dynamixel' extra) is not installed")
+pytest.importorskip("scservo_sdk", reason="feetech-servo-sdk (the 'feetech' extra) is not installed")
+
+from b2h_robot.profiles import load_hand_profile  # noqa: E402
+from b2h_robot.sinks.base import NodeFrame, RobotCommand  # noqa: E402
+from b2h_robot.sinks.registry import make_sink  # noqa: E402
+from b2h_robot.testing import virtual_bus_for_profile  # noqa: E402
+
+
+def frame(profile, q, seq: int = 0) -> NodeFrame:
+    cmd = RobotCommand(profile.name, profile.joint_names, np.asarray(q, dtype=np.float64), 0.0)
+    return NodeFrame(seq=seq, t_s=0.0, arms_aa=np.zeros((6, 3)), hands_aa=np.zeros((2, 16, 3)),
+                     robot={profile.name: cmd})  # fmt: skip
+
+
+def cap_violations(profile, goal_log) -> list:
+    """Every goal packet after a servo's previous one (tick or hold) that moves it faster than the caps allow
+    (per actuator: |C| @ cap, in ticks/s; 1.5 ticks of rounding), measured with the bus's send times."""
+    tpr = np.array([a.ticks_per_turn for a in profile.actuators]) / (2 * np.pi)
+    cap = np.abs(profile._coupling) @ np.asarray(profile.velocity_cap_rad_s) * tpr
+    ids = [a.id for a in profile.actuators]
+    last: dict[int, tuple[float, int, str]] = {}
+    bad = []
+    for t, kind, g in goal_log:
+        for j, sid in enumerate(ids):
+            if sid not in g:
+                continue
+            if kind == "tick" and sid in last:
+                t0, v0, k0 = last[sid]
+                if abs(g[sid] - v0) > cap[j] * min(t - t0, 0.05) + 1.5:
+                    bad.append((sid, f"{k0}->{kind}", v0, g[sid], round((t - t0) * 1e3, 1)))
+            last[sid] = (t, g[sid], kind)
+    return bad
+
+
+def _rest_stream(sink, profile, n: int) -> None:
+    """Commands far from where the eased-in servo is, as fast as the bus takes them (no sleep)."""
+    for k in range(n):
+        sink.write(frame(profile, profile.rest_rad, k))
+
+
+# ================================================================================ finding 1
+@pytest.mark.parametrize(("name", "start", "opts"), [
+    ("leap_right", {1: 1800}, ""),  # 0.066 rad below, inside the tolerance: eased in without asking
+    ("leap_right", {1: 1700, 5: 1780}, "&out_of_limits=ramp"),
+    ("amazinghand_right", {1: 345}, "&out_of_limits=ramp"),  # coupled: a finger's two servos
+])  # fmt: skip
+def test_the_first_goals_after_an_ease_in_keep_to_the_caps(name, start, opts):
+    """QA: the hold that ends an ease-in did not restart the rate limiter's clock, so the first tick a few ms
+    later was licensed a max_step_dt_s step (1855 -> 2048 in 4.6 ms: ~64 rad/s against a 6 rad/s cap)."""
+    profile = load_hand_profile(name)
+    scheme = "dynamixel" if profile.bus.protocol == "dynamixel" else "feetech"
+    with virtual_bus_for_profile(profile, position_ticks=start) as vb:
+        sink = make_sink(f"{scheme}:{vb.path}?hand={name}{opts}")
+        sink.open()
+        try:
+            assert sink.bus.counters.ramps >= 1
+            _rest_stream(sink, profile, 40)
+            log = list(sink.bus.goal_log)
+            assert sum(kind == "hold" for _t, kind, _g in log) >= 2  # the engage hold and the end-of-ramp hold
+            assert cap_violations(profile, log) == []
+        finally:
+            sink.close()
+
+
+def test_a_servo_eased_in_after_it_revives_rejoins_the_stream_at_the_caps():
+    """QA: REVPOS=1810 SCHED=revive: the revived servo, eased in inside a poll, was licensed a step by the
+    time of the tick before (1856 -> 1921 in 12 ms, allowed 49 ticks)."""
+    profile = load_hand_profile("leap_right")
+    with virtual_bus_for_profile(profile) as vb:
+        emu = vb.emulator
+        sink = make_sink(f"dynamixel:{vb.path}?hand=leap_right&read_every=1")
+        sink.open()
+        bus = sink.bus
+        try:
+            bus.options.reprobe_interval_s = 0.0
+            _rest_stream(sink, profile, 5)
+            emu.power_off(1)
+            for _ in range(10):
+                _rest_stream(sink, profile, 1)
+                time.sleep(0.004)
+            assert bus.motors[1].silent
+            emu.power_on(1, position_ticks=1810)  # 33 ticks below its lower limit: eased in
+            n0 = len(bus.goal_log)
+            deadline = time.monotonic() + 10.0
+            while time.monotonic() < deadline and (bus.motors[1].silent or bus.counters.ramps < 1
+                                                   or bus.motors[1].ramp_target_ticks is not None):  # fmt: skip
+                _rest_stream(sink, profile, 1)
+            _rest_stream(sink, profile, 30)
+            assert bus.counters.revived >= 1 and bus.counters.ramps >= 1
+            assert bus.motors[1].ramp_target_ticks is None
+            log = list(bus.goal_log)[n0:]
+            # (the revival's first hold is where the servo came back: the goals sent while it was off never reached
+            # it, so that hold starts a new stretch; every tick after it is checked)
+            assert cap_violations(profile, log) == []
+        finally:
+            sink.close()
