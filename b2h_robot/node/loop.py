@@ -297,14 +297,15 @@ class Node:
     # -- lifecycle ---------------------------------------------------------------------------------
 
     def open(self) -> None:
-        hands = []
-        for s in self.sinks:
-            for h in sink_hands(s):
-                if h not in hands:
-                    hands.append(h)
-        if hands:
-            for h in hands:
-                self.pipelines[h] = HandPipeline(h)
+        from b2h_robot.retarget.pipeline import check_one_profile_per_name
+
+        # the profile each sink loaded (a file given by path included), not one reloaded by name from hw/
+        used = [(s.name, h, prof) for s in self.sinks for h, prof in sink_hand_profiles(s)]
+        by_name = check_one_profile_per_name([(who, prof) for who, _, prof in used])
+        hands = list(dict.fromkeys(h for _, h, _ in used))
+        first = {h: prof for _, h, prof in reversed(used)}  # the first sink's profile of each hand
+        for h in hands:
+            self.pipelines[h] = HandPipeline(by_name[first[h].name])
         for s in self.sinks:
             bind = getattr(s, "bind_node_metrics", None)  # sinks that record the node's metrics (MCAP)
             if callable(bind):
@@ -628,6 +629,22 @@ def sink_hands(sink: Sink) -> list[str]:
     if sink.hands:
         return [str(h) for h in sink.hands]
     return [] if sink.hand is None else [sink.hand]
+
+
+def sink_hand_profiles(sink: Sink) -> list[tuple[str, Any]]:
+    """``(hand, HandProfile)`` for each of :func:`sink_hands`: the profile the sink loaded (``sink.hand_profiles``,
+    or ``sink.profile`` of that name: a file given by path stays that file), else the one of that name in ``hw/``."""
+    from b2h_robot.profiles import HandProfile, load_hand_profile
+
+    loaded = dict(getattr(sink, "hand_profiles", None) or {})
+    own = getattr(sink, "profile", None)
+    if isinstance(own, HandProfile):
+        loaded.setdefault(own.name, own)
+    out = []
+    for h in sink_hands(sink):
+        prof = loaded.get(h)
+        out.append((h, prof if isinstance(prof, HandProfile) else load_hand_profile(h)))
+    return out
 
 
 def _safe_metrics(sink: Sink) -> dict[str, Any]:

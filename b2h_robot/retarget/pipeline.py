@@ -11,7 +11,9 @@ failure, holds the last good command (counted in :meth:`metrics`).
 
 from __future__ import annotations
 
+import os
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -34,6 +36,34 @@ def make_retargeter(profile: HandProfile, method: str | None = None) -> Retarget
     from b2h_robot.retarget.keypoint import KeypointRetargeter
 
     return KeypointRetargeter(profile)
+
+
+def same_hand_profile(a: HandProfile, b: HandProfile) -> bool:
+    """Whether two loaded profiles are one: the same file (however its path is spelled) or files of the same text.
+    Two different files with one ``hand.name`` would meet under one name in ``NodeFrame.robot``."""
+    pa, pb = Path(a.source_path), Path(b.source_path)
+    if os.path.realpath(pa) == os.path.realpath(pb):
+        return True
+    try:
+        return pa.read_bytes() == pb.read_bytes()
+    except OSError:
+        return False
+
+
+def check_one_profile_per_name(profiles: list[tuple[str, HandProfile]]) -> dict[str, HandProfile]:
+    """``(who, profile)`` pairs (``who``: the sink or URI that loaded it) -> one profile per name; two different
+    profiles under one name are refused naming both files and both users."""
+    out: dict[str, HandProfile] = {}
+    who_of: dict[str, str] = {}
+    for who, prof in profiles:
+        seen = out.get(prof.name)
+        if seen is None:
+            out[prof.name], who_of[prof.name] = prof, who
+        elif not same_hand_profile(seen, prof):
+            raise ValueError(f"hand profile {prof.name!r}: {who!r} loads {prof.source_path}, {who_of[prof.name]!r} "
+                             f"loads {seen.source_path}, a different profile of the same name; give one file per "
+                             "hand name (rename one: hand.name and its file name)")  # fmt: skip
+    return out
 
 
 class HandPipeline:

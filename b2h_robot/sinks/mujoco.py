@@ -10,7 +10,8 @@
 * ``two_hands`` (``sim/scene_two_hands.xml``: both LEAP hands in front of a fixed torso);
 * a hand profile name (``leap_right``, ``amazinghand_left``, ``gripper_sts3215``, ``allegro_right``,
   ``allegro_left``, ``shadow_right``, ``shadow_left``: the profile's ``sim.mjcf`` in ``sim/``; with
-  ``menagerie=1`` its Menagerie model).
+  ``menagerie=1`` its Menagerie model), or a profile file's path (``mujoco:/path/my_hand.toml``, the path as
+  given, its leading ``/`` kept: its ``sim.mjcf``, a model in ``sim/``, driven under its ``hand.name``).
 
 :attr:`MujocoSink.hands` lists every profile the sink consumes; :attr:`MujocoSink.hand` is that profile for a
 one-hand sink and None otherwise (the node builds one retargeting pipeline, safety stage included, per name
@@ -48,13 +49,16 @@ from __future__ import annotations
 import math
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from b2h_robot.common.paths import check_output_path
 from b2h_robot.common.uri import UriError, parse_uri
 from b2h_robot.sinks.base import NodeFrame, Sink
+
+if TYPE_CHECKING:
+    from b2h_robot.profiles import HandProfile
 
 SCHEME = "mujoco"
 #: query parameters: type, default (None = the sink's own), accepted range
@@ -121,7 +125,7 @@ class MujocoSink(Sink):
 
     def __init__(
         self,
-        hand: str,
+        hand: str | HandProfile,
         *,
         render: str | Path | None = None,
         frames: str | Path | None = None,
@@ -137,9 +141,18 @@ class MujocoSink(Sink):
         upper_hand: str = "leap",
         shadows: bool = False,
     ):
+        from b2h_robot.profiles import HandProfile
         from b2h_robot.sim.scene import TWO_HAND_PROFILES, TWO_HANDS, UPPER_BODY
         from b2h_robot.sim.upper_body_xml import UPPER_BODY_HANDS
 
+        #: the profile loaded from a file path (the node retargets this one, not one of that name in hw/)
+        self.hand_profiles: dict[str, HandProfile] = {}
+        if isinstance(hand, HandProfile):
+            if hand.name in (TWO_HANDS, UPPER_BODY):
+                raise ValueError(f"mujoco sink: {hand.source_path}: a hand profile may not be named {hand.name!r} "
+                                 "(a scene's name)")  # fmt: skip
+            self.hand_profiles = {hand.name: hand}
+            hand = hand.name
         if not hand:
             raise ValueError("mujoco sink: no hand given; use mujoco:upper_body, mujoco:two_hands or mujoco:<profile>")
         self.scene_name = hand
@@ -249,7 +262,8 @@ class MujocoSink(Sink):
             self.scene = MujocoScene.two_hands(dt_s=dt, substeps=self.substeps)
         else:
             self.scene = MujocoScene.for_hand(
-                self.scene_name, dt_s=dt, substeps=self.substeps, menagerie=self.menagerie
+                self.hand_profiles.get(self.scene_name, self.scene_name), dt_s=dt, substeps=self.substeps,
+                menagerie=self.menagerie,
             )
         if self.render_path is not None or self.frames_dir is not None:
             from b2h_robot.sim.render import ArmPanel, SceneRenderer, VideoWriter
@@ -396,5 +410,7 @@ def from_uri(uri: str) -> MujocoSink:
     if hand not in ("two_hands", "upper_body"):
         from b2h_robot.profiles import load_hand_profile
 
+        if "/" in hand or hand.endswith(".toml"):  # a profile file: the path as given (mujoco:/abs/x.toml keeps its /)
+            return MujocoSink(load_hand_profile(parsed.rest), **kw)
         load_hand_profile(hand)  # a clear error now for an unknown profile name
     return MujocoSink(hand, **kw)

@@ -1,5 +1,8 @@
 """``record:PATH[?hands=leap_right,amazinghand_left]``: record every node frame to a clip file.
 
+``hands=`` takes profile names or profile file paths (``hands=/path/my_hand.toml``); either is recorded under the
+profile's ``hand.name`` (``robot_my_hand``), and two different profiles with one name are refused.
+
 A path ending in ``.mcap`` writes ROS 2 messages for Foxglove and ``ros2 bag`` instead
 (:mod:`b2h_robot.sinks.record_mcap`); everything below is about the ``.npz`` clip.
 
@@ -136,17 +139,25 @@ def from_uri(uri: str) -> Sink:
         raw = p.params[key]
         if raw and not any(h.strip() for h in raw.split(",")):  # 'hands=,,' names no hand: a slip, not "none"
             raise UriError(f"{uri}: parameter {key!r} names no hand, got {raw!r}; leave it out or give a profile name")
-    names = [h for h in (p.params["hands"] + "," + p.params["hand"]).split(",") if h.strip()]
+    names = [h.strip() for h in (p.params["hands"] + "," + p.params["hand"]).split(",") if h.strip()]
+    profiles: dict = {}
     if names:
         from b2h_robot.profiles import load_hand_profile
+        from b2h_robot.retarget.pipeline import check_one_profile_per_name
 
-        for h in names:
-            load_hand_profile(h.strip())  # a clear error now for an unknown profile
-    hands = tuple(dict.fromkeys(h.strip() for h in names))
+        loaded = [(h, load_hand_profile(h)) for h in names]  # a clear error now for an unknown profile
+        try:  # a name or a file path; recorded under the profile's name (robot_<name>), as the node sends it
+            profiles = check_one_profile_per_name(loaded)
+        except ValueError as e:
+            raise UriError(f"{uri}: {e}") from None
+    hands = tuple(profiles)
     if Path(p.rest).suffix.lower() not in (".npz", ".mcap"):
         raise UriError(f"{uri}: a record path ends in .npz (a clip) or .mcap (ROS 2 messages), got {p.rest!r}")
     if Path(p.rest).suffix.lower() == ".mcap":
         from b2h_robot.sinks.record_mcap import McapRecordSink
 
-        return McapRecordSink(p.rest, hands=hands)
-    return RecordSink(p.rest, hands=hands)
+        sink: Sink = McapRecordSink(p.rest, hands=hands)
+    else:
+        sink = RecordSink(p.rest, hands=hands)
+    sink.hand_profiles = profiles  # type: ignore[attr-defined]  # the files given by path: the node retargets these
+    return sink
