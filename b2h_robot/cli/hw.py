@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import re
 import sys
@@ -529,19 +530,24 @@ def _emulate(args) -> int:
     _check_number(args.drop, "--drop", probability=True)
     _check_number(args.latency_extra_ms, "--latency-extra-ms")
     profile = _profile(args)
+    # --protocol must agree with the profile's bus.protocol; --baud must be one the family's baud rate register
+    # can be set to (both refused naming the option); the servos are then configured for that baud and, like
+    # real ones, answer only a port opened at it
+    protocol, baud = _protocol_baud(args, profile)
     faults = Faults(corrupt_prob=args.corrupt, drop_prob=args.drop, latency_s=args.latency_extra_ms / 1000.0)
     if profile is not None:
+        if baud != profile.bus.baud:
+            profile = dataclasses.replace(profile, bus=dataclasses.replace(profile.bus, baud=baud))
         emu = emulator_for_profile(profile, faults=faults)
     else:
-        if args.protocol is None:
-            raise ValueError("give --hand PROFILE or --protocol")
-        model = FAMILIES[args.protocol].example_model
-        emu = make_emulator(args.protocol, [EmulatedServo(1, model)], faults)
+        fam = FAMILIES[protocol]
+        code = {b: c for c, b in fam.baud_codes.items()}[baud]
+        emu = make_emulator(protocol, [EmulatedServo(1, fam.example_model, baud_code=code)], faults)
     with VirtualBus(emu) as vb:
         ids = [s.id for s in emu.servos]
         print(vb.path, flush=True)
-        print(f"emulating {len(ids)} x {emu.servos[0].model.name} ({emu.protocol}), IDs {ids}; Ctrl-C to stop",
-              file=sys.stderr, flush=True)  # fmt: skip
+        print(f"emulating {len(ids)} x {emu.servos[0].model.name} ({emu.protocol}) at {baud} baud, IDs {ids}; "
+              "Ctrl-C to stop", file=sys.stderr, flush=True)  # fmt: skip
         try:
             t_end = None if args.seconds is None else time.monotonic() + args.seconds
             while t_end is None or time.monotonic() < t_end:
