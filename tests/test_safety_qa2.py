@@ -5,6 +5,7 @@ ends an ease-in at open, and a stop while the bus is unplugged is reported (rest
 
 from __future__ import annotations
 
+import threading
 import time
 
 import numpy as np
@@ -107,3 +108,52 @@ def test_a_servo_eased_in_after_it_revives_rejoins_the_stream_at_the_caps():
             assert cap_violations(profile, log) == []
         finally:
             sink.close()
+
+
+# ================================================================================ finding 2
+def test_a_stop_during_the_ease_in_at_open_ends_it_at_once():
+    """QA: SIGINT while a servo was eased in at 0.05 rad/s was logged, but the ramp went on for 10 s."""
+    profile = load_hand_profile("leap_right")
+    with virtual_bus_for_profile(profile, position_ticks={1: 1500}) as vb:
+        emu = vb.emulator
+        sink = make_sink(f"dynamixel:{vb.path}?hand=leap_right&out_of_limits=ramp&ramp_speed=0.05")
+        stop = threading.Event()
+        sink.bind_stop_event(stop)
+        threading.Timer(0.5, stop.set).start()
+        t0 = time.monotonic()
+        sink.open()  # the ease-in alone would take about 11 s
+        took = time.monotonic() - t0
+        try:
+            assert took < 2.0, took
+            bus = sink.bus
+            assert bus.motors[1].ramp_target_ticks is None and bus.motors[1].held_off
+            assert not emu.servo(1).torque_on  # stopped where it was
+            assert emu.servo(1).get("profile_velocity") == 0  # its speed register restored
+            assert all(emu.servo(a.id).torque_on for a in profile.actuators if a.id != 1)
+        finally:
+            sink.close()
+        vb.drain()
+        assert not any(s.torque_on for s in emu.servos)  # then the normal shutdown: torque off
+
+
+def test_the_nodes_stop_reaches_a_servo_sink_being_eased_in():
+    from b2h_robot.formats.clip import Clip
+    from b2h_robot.model import HandGenerator
+    from b2h_robot.node.loop import LoopConfig, Node, StreamDriver
+    from b2h_robot.node.stream import StreamingInference
+    from b2h_robot.sources.replay import ReplaySource
+
+    t = np.arange(40) / 20.0
+    clip = Clip(fps=20.0, arms=np.zeros((len(t), 6, 3), np.float32))
+    profile = load_hand_profile("leap_right")
+    with virtual_bus_for_profile(profile, position_ticks={1: 1500}) as vb:
+        sink = make_sink(f"dynamixel:{vb.path}?hand=leap_right&out_of_limits=ramp&ramp_speed=0.05")
+        node = Node(StreamDriver(ReplaySource(clip, loop=True), StreamingInference(HandGenerator(), rate_hz=60.0)),
+                    [sink], LoopConfig(rate_hz=60.0, duration_s=20.0, status_every_s=0))  # fmt: skip
+        threading.Timer(0.5, node.stop).start()  # what SIGINT / SIGTERM call (cli/run.py)
+        t0 = time.monotonic()
+        node.run()
+        took = time.monotonic() - t0
+        vb.drain()
+        assert took < 4.0, took  # not the 11 s of the ease-in
+        assert not any(s.torque_on for s in vb.emulator.servos)

@@ -382,11 +382,37 @@ class BringUp:
                     ", ".join(self._names(k) for k in g), time.monotonic() - min(self._t_ramp0[k] for k in g))
 
     def _wait_ramps(self, poll_s: float = 0.02) -> None:
-        """At open: block until every servo being eased in is inside its limits (or its deadline passed)."""
+        """At open: block until every servo being eased in is inside its limits (or its deadline passed).
+
+        ``self.stop_event`` (a ``threading.Event``, set by the node's stop: Ctrl-C, SIGTERM) is checked every
+        step: once set, the servos still being eased in stop where they are (torque off, see
+        :meth:`_stop_ramps`) and this returns at once, so the operator's stop is never waited out.
+        """
         while any(st.ramp_target_ticks is not None for st in self.motors):
+            if self.stop_event is not None and self.stop_event.is_set():
+                self._stop_ramps()
+                return
             time.sleep(poll_s)
             self.poll()
         stuck = [self._names(i) for i, st in enumerate(self.motors) if st.held_off]
         if stuck:
             raise OutOfLimitsError(f"{self._where()}: {', '.join(stuck)} did not get into range; torque is off. "
                                    "Check for a blocked finger or a wrong calibration (docs/bringup.md)")
+
+    def _stop_ramps(self) -> None:
+        """Stop every servo being eased in where it is: torque off (a hold there could be a goal outside the
+        limits), speed register restored; they stay held off, the others are left to the normal shutdown."""
+        ramping = sorted({k for i, st in enumerate(self.motors) if st.ramp_target_ticks is not None
+                          for k in self._group_of[i]})  # fmt: skip
+        self.port.sync_write(self.table, "torque_enable", {self.ids[k]: 0 for k in ramping})
+        reg, _unit = self._speed_register()
+        for k in ramping:
+            self.motors[k].ramp_target_ticks = None
+            self.motors[k].held_off = "stopped while being eased into range"
+            self.counters.held_off += 1
+            try:
+                self.port.write(self.ids[k], self.models[k], reg, self._speed_default(k))
+            except BusError as e:  # torque is off already; the register is restored at the next open
+                log.warning("%s: servo %d: restoring %s failed: %s", self._where(), self.ids[k], reg, e)
+        log.warning("%s: stop requested while easing %s into range: stopped there, torque off", self._where(),
+                    ", ".join(self._names(k) for k in ramping))  # fmt: skip

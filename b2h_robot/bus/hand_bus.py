@@ -233,6 +233,8 @@ class HandBus(BringUp):
         self._ramp_deadline: dict[int, float] = {}
         self._t_ramp0: dict[int, float] = {}
         self._ramp_prev: dict[int, int] = {}  # the last reading of each servo being eased in
+        #: a ``threading.Event`` the node sets to stop (Ctrl-C): the ease-in at open checks it every step
+        self.stop_event: Any = None
         #: every goal Sync Write that went out: (clock time, "tick" | "hold", {servo id: goal ticks}), newest last
         self.goal_log: collections.deque = collections.deque(maxlen=20000)
 

@@ -310,6 +310,9 @@ class Node:
             bind = getattr(s, "bind_node_metrics", None)  # sinks that record the node's metrics (MCAP)
             if callable(bind):
                 bind(self.metrics_dict)
+            bind_stop = getattr(s, "bind_stop_event", None)  # sinks whose open can take long (servos eased in)
+            if callable(bind_stop):
+                bind_stop(self._stop)
             s.open()
             self._opened.append(s)
         self.driver.open()

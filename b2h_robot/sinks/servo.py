@@ -55,6 +55,12 @@ class ServoBusSink(Sink):
         self._opened = False
         self._closed = False
 
+    def bind_stop_event(self, event) -> None:
+        """The node's stop request (a ``threading.Event``; Ctrl-C / SIGTERM set it): servos being eased into
+        range at :meth:`open` stop there (torque off) as soon as it is set, instead of the stop waiting out the
+        ease-in."""
+        self.bus.stop_event = event
+
     def open(self) -> None:
         self.bus.open()
         self._opened = True
