@@ -62,7 +62,9 @@ def test_the_status_line_counts_the_commands_an_unplugged_hand_missed(tmp_path, 
                        "--log-format", "json", "--metrics-out", str(tmp_path / "m.json")])  # fmt: skip
         finally:
             pull.cancel()
-    assert rc == 0  # the node keeps running without its hand (docs/bringup.md), and says so
+    # the node keeps running without its hand (docs/bringup.md), and says so; it ends unplugged, so the rest pose
+    # and torque off could not be sent: a failed run (exit 1), not a clean stop
+    assert rc == 1
     status = [json.loads(ln) for ln in capsys.readouterr().err.splitlines()
               if ln.startswith("{") and json.loads(ln).get("event") == "status"]  # fmt: skip
     assert status and all("commands_dropped" in s for s in status)

@@ -14,6 +14,7 @@ import pytest
 pytest.importorskip("dynamixel_sdk", reason="dynamixel-sdk (the 'dynamixel' extra) is not installed")
 pytest.importorskip("scservo_sdk", reason="feetech-servo-sdk (the 'feetech' extra) is not installed")
 
+from b2h_robot.bus.port import BusError  # noqa: E402
 from b2h_robot.profiles import load_hand_profile  # noqa: E402
 from b2h_robot.sinks.base import NodeFrame, RobotCommand  # noqa: E402
 from b2h_robot.sinks.registry import make_sink  # noqa: E402
@@ -157,3 +158,71 @@ def test_the_nodes_stop_reaches_a_servo_sink_being_eased_in():
         vb.drain()
         assert took < 4.0, took  # not the 11 s of the ease-in
         assert not any(s.torque_on for s in vb.emulator.servos)
+
+
+# ================================================================================ finding 3
+def _open_and_stream(vb, profile):
+    sink = make_sink(f"dynamixel:{vb.path}?hand=leap_right")
+    sink.open()
+    q = 0.5 * (profile.safe_lower_rad + profile.safe_upper_rad)
+    for k in range(20):
+        sink.write(frame(profile, q, k))
+        time.sleep(0.005)
+    return sink
+
+
+def test_a_stop_while_unplugged_says_rest_and_torque_off_were_not_sent():
+    """QA: SCHED=unplug_stop: node_stopped failed=None, exit 0, all 16 servos left torque-on off-rest."""
+    profile = load_hand_profile("leap_right")
+    with virtual_bus_for_profile(profile) as vb:
+        sink = _open_and_stream(vb, profile)
+        vb.unplug()
+        sink.write(frame(profile, profile.rest_rad))  # the tick that finds the port gone
+        assert not sink.bus.connected
+        t0 = time.monotonic()
+        with pytest.raises(BusError, match="rest pose could not be sent") as e:
+            sink.go_rest()
+        assert vb.path in str(e.value)
+        with pytest.raises(BusError, match="torque off could not be sent") as e:
+            sink.close()
+        assert vb.path in str(e.value) and "torque-on" in str(e.value)
+        assert time.monotonic() - t0 < 3.0  # the port is waited for once, briefly
+        sink.close()  # a second close says nothing more
+
+
+def test_a_port_back_during_the_shutdown_wait_gets_rest_and_torque_off():
+    profile = load_hand_profile("leap_right")
+    with virtual_bus_for_profile(profile) as vb:
+        sink = _open_and_stream(vb, profile)
+        vb.unplug()
+        sink.write(frame(profile, profile.rest_rad))
+        assert not sink.bus.connected
+        threading.Timer(0.3, vb.replug).start()
+        sink.go_rest()
+        sink.close()
+        vb.drain()
+        assert sink.bus.counters.reconnects == 1
+        assert not any(s.torque_on for s in vb.emulator.servos)
+        last = sink.bus.goal_log[-1][2]
+        rest = sink.bus.goal_ticks(profile.rest_rad)
+        assert [last[a.id] for a in profile.actuators] == [int(v) for v in rest]
+        assert cap_violations(profile, list(sink.bus.goal_log)) == []
+
+
+def test_the_node_fails_when_it_stopped_with_the_hand_unplugged():
+    from b2h_robot.formats.clip import Clip
+    from b2h_robot.model import HandGenerator
+    from b2h_robot.node.loop import LoopConfig, Node, StreamDriver
+    from b2h_robot.node.stream import StreamingInference
+    from b2h_robot.sources.replay import ReplaySource
+
+    clip = Clip(fps=20.0, arms=np.zeros((40, 6, 3), np.float32))
+    profile = load_hand_profile("leap_right")
+    with virtual_bus_for_profile(profile) as vb:
+        sink = make_sink(f"dynamixel:{vb.path}?hand=leap_right")
+        node = Node(StreamDriver(ReplaySource(clip, loop=True), StreamingInference(HandGenerator(), rate_hz=60.0)),
+                    [sink], LoopConfig(rate_hz=60.0, duration_s=20.0, status_every_s=0))  # fmt: skip
+        threading.Timer(0.6, vb.unplug).start()
+        threading.Timer(0.9, node.stop).start()
+        node.run()
+    assert node.failed is not None and vb.path in node.failed and "torque off could not be sent" in node.failed

@@ -99,6 +99,7 @@ class BusOptions:
     allow_missing: bool = False  # open even if some servos do not answer
     configure: bool = True  # write the profile's register settings at open
     rest_duration_s: float = 3.0  # longest time go_rest may take
+    shutdown_reconnect_s: float = 1.0  # at close, how long a lost port is waited for (rest and torque off need it)
     rate_limit_margin: float = 1.0  # velocity caps x this, in (0, 1]: below 1 the bus is stricter than the caps
     max_step_dt_s: float = 0.05  # a gap between two Sync Writes longer than this licenses no bigger step
     out_of_limits: str = "refuse"  # a servo outside its limits by more than the tolerance: refuse | ramp
@@ -115,7 +116,8 @@ class BusOptions:
             v = getattr(self, name)
             if not (v > 0 and np.isfinite(v)):
                 raise ValueError(f"{name}: must be a positive number, got {v!r}")
-        for name in ("latency_ms", "reconnect_interval_s", "reprobe_interval_s", "rest_duration_s"):
+        for name in ("latency_ms", "reconnect_interval_s", "reprobe_interval_s", "rest_duration_s",
+                     "shutdown_reconnect_s"):  # fmt: skip
             v = getattr(self, name)
             if not (v >= 0 and np.isfinite(v)):  # a negative latency made every reply time out at once
                 raise ValueError(f"{name}: must be a number >= 0, got {v!r}")
@@ -230,6 +232,8 @@ class HandBus(BringUp):
         self._write_times: list[float] = []
         self._block = self._block_layout()
         self._opened_once = False
+        self._shutdown_waited = False  # the lost port was already waited for once while shutting down
+        self._closed = False  # close() ran (and reported what it could not send): a second close() is a no-op
         self._ramp_deadline: dict[int, float] = {}
         self._t_ramp0: dict[int, float] = {}
         self._ramp_prev: dict[int, int] = {}  # the last reading of each servo being eased in
@@ -303,6 +307,7 @@ class HandBus(BringUp):
             raise
         self._opened_once = True
         self.connected = True
+        self._closed = self._shutdown_waited = False
 
     def _bring_up(self, *, first: bool) -> None:
         present = self._ping_all(first)
@@ -384,8 +389,33 @@ class HandBus(BringUp):
         t_last[joints] = t_s
         self._t_last = t_last
 
+    def reconnect_for(self, seconds: float | None = None) -> bool:
+        """At shutdown: the port was lost; try to reopen it for at most ``seconds`` (default
+        ``options.shutdown_reconnect_s``), once per shutdown.  Returns whether the bus is connected."""
+        if self.connected or not self._opened_once or self._shutdown_waited:
+            return self.connected
+        self._shutdown_waited = True
+        deadline = time.monotonic() + (self.options.shutdown_reconnect_s if seconds is None else seconds)
+        while True:
+            self._t_reconnect = -np.inf  # try now
+            self._maybe_reconnect()
+            if self.connected or time.monotonic() >= deadline:
+                return self.connected
+            time.sleep(min(0.1, max(0.0, deadline - time.monotonic())))
+
     def close(self) -> None:
-        """Move to rest, torque off, close the port. Safe to call twice."""
+        """Move to rest, torque off, close the port. Safe to call twice.
+
+        Raises :class:`BusError` naming the port when torque off could not be sent (the port was lost and did
+        not come back within ``options.shutdown_reconnect_s``, or the write failed): the servos may still be
+        torque-on, holding their last goals, and the caller must not report a clean stop.
+        """
+        if self._closed:
+            self.port.close()
+            return
+        self._closed = True
+        self.reconnect_for()
+        failure = None
         if self.connected and not self.limp:
             try:
                 self.go_rest()
@@ -395,9 +425,15 @@ class HandBus(BringUp):
             try:
                 self.torque_off()
             except BusError as e:
-                log.warning("%s: torque off at close failed: %s", self.path, e)
+                failure = f"torque off at close failed ({e})"
+        elif self._opened_once:
+            failure = ("the port is gone (unplugged?) and did not come back within "
+                       f"{self.options.shutdown_reconnect_s:g} s: the rest pose and torque off could not be sent")
         self.port.close()
         self.connected = False
+        if failure is not None:
+            raise BusError(f"{self.path}: {failure}; the servos may still be torque-on, holding their last goals. "
+                           "Switch the hand's power off")  # fmt: skip
 
     def torque_off(self) -> None:
         self.port.sync_write(self.table, "torque_enable", {sid: 0 for sid in self.ids})

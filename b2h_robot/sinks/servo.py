@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from b2h_robot.bus.hand_bus import BusOptions, HandBus
+from b2h_robot.bus.port import BusError
 from b2h_robot.common.uri import UriError, parse_uri
 from b2h_robot.sinks.base import NodeFrame, Sink
 
@@ -85,8 +86,14 @@ class ServoBusSink(Sink):
         self.bus.command(self._last_q)  # limited by the time it goes out: frame.t_s is the pose's time stamp
 
     def go_rest(self) -> None:
-        if self._opened and self.bus.connected:
-            self.bus.go_rest()
+        """To the rest pose within the caps.  With the port lost, it is waited for a moment
+        (``BusOptions.shutdown_reconnect_s``); if it does not come back, :class:`BusError` names the port: the
+        rest pose could not be sent (and :meth:`close` then reports that torque off could not be either)."""
+        if not self._opened or self._closed:
+            return
+        if not self.bus.connected and not self.bus.reconnect_for():
+            raise BusError(f"{self.bus.path}: the port is gone (unplugged?): the rest pose could not be sent")
+        self.bus.go_rest()
 
     def close(self) -> None:
         if self._closed:
