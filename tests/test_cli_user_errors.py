@@ -349,6 +349,10 @@ def test_servo_settings_that_are_not_rates_are_refused():
 
     with pytest.raises(UriError, match="'baud' must be a positive rate"):
         make_sink("dynamixel:/dev/ttyNOPE?hand=leap_right&baud=0")
+    # a rate the servos cannot run at: refused when the URI is read (exit 2), not by the SDK at open (exit 1)
+    with pytest.raises(UriError, match=r"'baud' 12345 is not a rate dynamixel servos run at; choose from \[9600, "):
+        make_sink("dynamixel:/dev/ttyNOPE?hand=leap_right&baud=12345")
+    assert make_sink("dynamixel:/dev/ttyNOPE?hand=leap_right&baud=1000000") is not None
     for bad in ("latency_ms=-1", "reconnect_s=-1"):  # (nan is not a float to the URI parser already)
         with pytest.raises(UriError, match="must be a number >= 0"):
             make_sink(f"dynamixel:/dev/ttyNOPE?hand=leap_right&{bad}")

@@ -125,6 +125,13 @@ def sink_from_uri(uri: str, scheme: str, protocols: tuple[str, ...]) -> ServoBus
     if profile.bus.protocol not in protocols:
         raise UriError(f"{uri}: hand {profile.name!r} uses bus protocol {profile.bus.protocol!r}; "
                        f"the {scheme!r} sink drives {list(protocols)}")  # fmt: skip
+    if p["baud"] is not None:  # a rate the servos cannot be set to: refused now (exit 2), not by the SDK at open
+        from b2h_robot.bus.family import family
+
+        rates = sorted(family(profile.bus.protocol).baud_codes.values())
+        if p["baud"] not in rates:
+            raise UriError(f"{uri}: parameter 'baud' {p['baud']} is not a rate {profile.bus.protocol} servos run at; "
+                           f"choose from {rates}")  # fmt: skip
     fast = {"auto": None, "1": True, "true": True, "0": False, "false": False}.get(str(p["fast"]).lower(), "bad")
     if fast == "bad":
         raise UriError(f"{uri}: parameter 'fast' must be auto, 0 or 1, got {p['fast']!r}")
