@@ -88,8 +88,12 @@ def test_calibrate_writes_a_file_beside_the_profile_not_eeprom(tmp_path, capsys)
         assert main(["hw", "calibrate", "--port", vb.path, "--hand", str(prof), "--yes", "--range-seconds", "0.2"]) == 0
         assert bytes(servo.flash) == flash_before
         assert vb.emulator.stats.count("sync_write") == 0
-    assert "full range for 0.2 s." in capsys.readouterr().err  # not "for 0 s"
+    err = capsys.readouterr().err
+    assert "full range for 0.2 s." in err  # not "for 0 s"
+    # nobody moved the emulated joint: said on stderr and in the file (it wrote min = max = zero without a word)
+    assert "warning: servo(s) [6] did not move during the 0.2 s of recording" in err
     text = (tmp_path / "gripper_sts3215.calibration.toml").read_text()
+    assert "# WARNING: servo(s) [6] did not move" in text
     zero = load_hand_profile("gripper_sts3215").actuator_ticks(load_hand_profile("gripper_sts3215").rest_rad)[0]
     assert "id = 6" in text and f"zero_ticks = {zero}" in text and "min_ticks" in text
 

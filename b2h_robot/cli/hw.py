@@ -416,6 +416,12 @@ def _calibrate_into(args, made) -> int:
         f'profile = "{profile.name}"',
         "",
     ]
+    still = [sid for sid, a, b in zip(ids, lo, hi, strict=True) if a == b]
+    if still:  # their min/max_ticks are the zero pose's: no range was recorded for them
+        note = (f"servo(s) {still} did not move during the {args.range_seconds:g} s of recording: their min_ticks = "
+                "max_ticks = zero_ticks, no range; move every joint through its full range and record again")
+        lines.insert(3, f"# WARNING: {note}.")
+        print(f"warning: {note}", file=sys.stderr)
     for sid, z, a, b in zip(ids, zero, lo, hi, strict=True):
         lines += ["[[actuators]]", f"id = {sid}", f"zero_ticks = {z}", f"min_ticks = {a}", f"max_ticks = {b}", ""]
     text = "\n".join(lines)
