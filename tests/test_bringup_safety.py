@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 import pytest
-from bus_checks import torque_on_writes
+from bus_checks import cap_violations, frame, torque_on_writes
 
 pytest.importorskip("dynamixel_sdk", reason="dynamixel-sdk (the 'dynamixel' extra) is not installed")
 pytest.importorskip("scservo_sdk", reason="feetech-servo-sdk (the 'feetech' extra) is not installed")
@@ -28,7 +28,6 @@ from b2h_robot.bus.hand_bus import (  # noqa: E402
 )
 from b2h_robot.cli.main import main  # noqa: E402
 from b2h_robot.profiles import load_hand_profile  # noqa: E402
-from b2h_robot.sinks.base import NodeFrame, RobotCommand  # noqa: E402
 from b2h_robot.sinks.registry import make_sink  # noqa: E402
 from b2h_robot.testing import emulator_for_profile, virtual_bus_for_profile  # noqa: E402
 from b2h_robot.testing.virtual_bus import VirtualBus  # noqa: E402
@@ -58,26 +57,13 @@ def assert_goals_inside(profile, goals: list[dict[int, int]]) -> None:
 
 
 
-def frame(profile, q, t_s: float, seq: int = 0) -> NodeFrame:
-    cmd = RobotCommand(profile.name, profile.joint_names, np.asarray(q, dtype=np.float64), t_s)
-    return NodeFrame(seq=seq, t_s=t_s, arms_aa=np.zeros((6, 3)), hands_aa=np.zeros((2, 16, 3)),
-                     robot={profile.name: cmd})  # fmt: skip
-
-
 def assert_steps_within_caps(profile, log: list) -> None:
     """Between consecutive goal packets (the bus's send times), no servo's goal moves faster than its joint's
     cap (direct-drive hands; one tick of rounding allowed).  A hold packet sets a servo's goal to where it
     is (torque was off: after a reboot, a revival, a reconnect), so it starts a new stretch for that servo."""
     assert all(len(a.coupling) == 1 for a in profile.actuators)
-    cap_ticks = {a.id: profile.velocity_cap_rad_s[profile.joint_index(next(iter(a.coupling)))] * a.ticks_per_turn
-                 / (2 * np.pi) for a in profile.actuators}  # fmt: skip
-    last: dict[int, tuple[float, int]] = {}
-    for t, kind, g in log:
-        for sid, v in g.items():
-            if kind == "tick" and sid in last:
-                t0, v0 = last[sid]
-                assert abs(v - v0) <= cap_ticks[sid] * (t - t0) + 1, (sid, v0, v, t - t0)
-            last[sid] = (t, v)
+    bad = cap_violations(profile, log, tick_slack=1)
+    assert not bad, bad
 
 
 # ================================================================================ positions at open

@@ -14,43 +14,25 @@ import pytest
 pytest.importorskip("dynamixel_sdk", reason="dynamixel-sdk (the 'dynamixel' extra) is not installed")
 pytest.importorskip("scservo_sdk", reason="feetech-servo-sdk (the 'feetech' extra) is not installed")
 
+import bus_checks  # noqa: E402
+from bus_checks import frame  # noqa: E402
+
 from b2h_robot.bus.port import BusError  # noqa: E402
 from b2h_robot.profiles import load_hand_profile  # noqa: E402
-from b2h_robot.sinks.base import NodeFrame, RobotCommand  # noqa: E402
 from b2h_robot.sinks.registry import make_sink  # noqa: E402
 from b2h_robot.testing import virtual_bus_for_profile  # noqa: E402
 
 
-def frame(profile, q, seq: int = 0) -> NodeFrame:
-    cmd = RobotCommand(profile.name, profile.joint_names, np.asarray(q, dtype=np.float64), 0.0)
-    return NodeFrame(seq=seq, t_s=0.0, arms_aa=np.zeros((6, 3)), hands_aa=np.zeros((2, 16, 3)),
-                     robot={profile.name: cmd})  # fmt: skip
-
-
 def cap_violations(profile, goal_log) -> list:
-    """Every goal packet after a servo's previous one (tick or hold) that moves it faster than the caps allow
-    (per actuator: |C| @ cap, in ticks/s; 1.5 ticks of rounding), measured with the bus's send times."""
-    tpr = np.array([a.ticks_per_turn for a in profile.actuators]) / (2 * np.pi)
-    cap = np.abs(profile._coupling) @ np.asarray(profile.velocity_cap_rad_s) * tpr
-    ids = [a.id for a in profile.actuators]
-    last: dict[int, tuple[float, int, str]] = {}
-    bad = []
-    for t, kind, g in goal_log:
-        for j, sid in enumerate(ids):
-            if sid not in g:
-                continue
-            if kind == "tick" and sid in last:
-                t0, v0, k0 = last[sid]
-                if abs(g[sid] - v0) > cap[j] * min(t - t0, 0.05) + 1.5:
-                    bad.append((sid, f"{k0}->{kind}", v0, g[sid], round((t - t0) * 1e3, 1)))
-            last[sid] = (t, g[sid], kind)
-    return bad
+    """:func:`bus_checks.cap_violations` with the bus's own step bound (``max_step_dt_s``, 0.05 s) and 1.5 ticks of
+    rounding (coupled hands' goals round twice)."""
+    return bus_checks.cap_violations(profile, goal_log, tick_slack=1.5, max_dt_s=0.05)
 
 
 def _rest_stream(sink, profile, n: int) -> None:
     """Commands far from where the eased-in servo is, as fast as the bus takes them (no sleep)."""
     for k in range(n):
-        sink.write(frame(profile, profile.rest_rad, k))
+        sink.write(frame(profile, profile.rest_rad, seq=k))
 
 
 # ================================================================================ finding 1
@@ -166,7 +148,7 @@ def _open_and_stream(vb, profile):
     sink.open()
     q = 0.5 * (profile.safe_lower_rad + profile.safe_upper_rad)
     for k in range(20):
-        sink.write(frame(profile, q, k))
+        sink.write(frame(profile, q, seq=k))
         time.sleep(0.005)
     return sink
 
