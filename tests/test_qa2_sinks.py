@@ -6,23 +6,14 @@ import os
 
 import numpy as np
 import pytest
+from test_cli_user_errors import _run as cli_run  # the replayed clip and quiet run of the CLI tests
 
-from b2h_robot.cli.main import main
-from b2h_robot.formats.clip import Clip, save_clip
 from b2h_robot.profiles import load_hand_profile
 from b2h_robot.testing import virtual_bus_for_profile
 
 
-def _clip(tmp_path):
-    t = np.arange(60) / 30.0
-    arms = np.zeros((60, 6, 3))
-    arms[:, 2, 2] = -1.0 + 0.3 * np.sin(t)
-    return save_clip(Clip(fps=30.0, arms=arms, hands=np.zeros((60, 2, 16, 3))), tmp_path / "in.npz")
-
-
 def _run(tmp_path, *extra: str) -> int:
-    return main(["run", "--source", f"replay:{_clip(tmp_path)}?speed=0", "--duration", "1", "--log-level", "error",
-                 "--ood-prior", "off", *extra])  # fmt: skip
+    return cli_run(tmp_path, "--ood-prior", "off", *extra)
 
 
 @pytest.mark.parametrize("how", ["symlink", "resolved"])

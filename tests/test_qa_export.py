@@ -15,17 +15,10 @@ from b2h_robot.cli.main import main
 
 torch = pytest.importorskip("torch", reason="export and import-official need the train extra (torch)")
 
+from test_official_import_checks import _error_line  # noqa: E402  (one message checker for export's refusals)
+
 SMALL_MODEL = Path(__file__).resolve().parents[1] / "models" / "b2h_small.onnx"
 needs_model = pytest.mark.skipif(not SMALL_MODEL.is_file(), reason=f"{SMALL_MODEL} not found")
-
-
-def _error_line(capsys, cmd: str) -> str:
-    err = capsys.readouterr().err
-    assert "Traceback" not in err, err
-    lines = [ln for ln in err.strip().splitlines() if not ln.startswith("  (B2H_TRACEBACK")]
-    assert len(lines) == 1, err
-    assert lines[0].startswith(f"b2h-robot {cmd}: "), err
-    return lines[0]
 
 
 # -- 1. import-official --out ---------------------------------------------------------------------------------
