@@ -38,14 +38,15 @@ def test_one_port_named_two_ways_is_refused_before_any_goal_is_sent(tmp_path, ca
 
 
 def test_two_distinct_ports_are_not_one_target(tmp_path):
-    from b2h_robot.node.build import port_identity
+    from b2h_robot.common.paths import same_file
 
     f1, f2 = tmp_path / "a", tmp_path / "b"
     f1.write_text(""), f2.write_text("")
     os.symlink(f1, tmp_path / "link")
-    assert port_identity(f1) != port_identity(f2)
-    assert port_identity(f1) == port_identity(tmp_path / "link")
-    assert port_identity(tmp_path / "missing") == ("path", str(tmp_path / "missing"))
+    assert not same_file(f1, f2)
+    assert same_file(f1, tmp_path / "link")
+    assert same_file(tmp_path / "missing", tmp_path / "x" / ".." / "missing")  # not there: the resolved path
+    assert not same_file(tmp_path / "missing", f1)
 
 
 def _user_profile(folder, name: str, *, tweak: bool = False):

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import stat
 import sys
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -15,7 +16,8 @@ from pathlib import Path
 from typing import TypeVar
 
 __all__ = ["CreatedFolders", "check_named_path", "check_output_path", "drop_repeated_paths", "named_path_arg",
-           "note_repeated_paths", "output_file", "output_folder", "refuse_overwriting_inputs"]
+           "note_repeated_paths", "output_file", "output_folder", "refuse_overwriting_inputs",
+           "same_file"]
 
 P = TypeVar("P", str, Path)
 
@@ -99,13 +101,20 @@ def named_path_arg(kind: str = "file") -> Callable[[str], Path]:
     return named_path
 
 
-def _same_file(a: Path, b: Path) -> bool:
-    if a.resolve() == b.resolve():  # the same path through any spelling or symbolic link, existing or not
+def same_file(a: str | Path, b: str | Path) -> bool:
+    """Whether two paths name one file: the same path through any spelling or symbolic link (existing or not), a
+    hard link, or, for character devices (serial ports), the same device however its node is reached
+    (``/dev/ttyUSB0`` and a ``/dev/serial/by-id/...`` link to it)."""
+    a, b = Path(a), Path(b)
+    if a.resolve() == b.resolve():
         return True
     try:
-        return a.exists() and b.exists() and os.path.samefile(a, b)  # hard links
-    except OSError:
+        sa, sb = a.stat(), b.stat()
+    except OSError:  # one of them is not there (or not reachable): only the paths could have matched
         return False
+    if stat.S_ISCHR(sa.st_mode) and stat.S_ISCHR(sb.st_mode):
+        return sa.st_rdev == sb.st_rdev
+    return (sa.st_dev, sa.st_ino) == (sb.st_dev, sb.st_ino)
 
 
 def refuse_overwriting_inputs(outputs: Sequence[tuple[str, str | Path]],
@@ -117,11 +126,11 @@ def refuse_overwriting_inputs(outputs: Sequence[tuple[str, str | Path]],
     outs = [(w, Path(p)) for w, p in outputs]
     for k, (what, out) in enumerate(outs):
         for in_what, src in inputs:
-            if _same_file(out, Path(src)):
+            if same_file(out, src):
                 raise ValueError(f"{what}: {out} is {in_what} ({src}); writing it would destroy what the command "
                                  "reads: give another output path")
         for other_what, other in outs[:k]:
-            if _same_file(out, other):
+            if same_file(out, other):
                 raise ValueError(f"{what}: {out} is also {other_what}'s file; one of them would overwrite the other: "
                                  "give each output its own path")
 

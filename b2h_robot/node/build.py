@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import os
-import stat
-
+from b2h_robot.common.paths import same_file
 from b2h_robot.node.config import NodeConfig
 from b2h_robot.node.lookahead import check_lookahead
 from b2h_robot.node.loop import Node, PlannedDriver, StreamDriver, sink_hand_profiles
@@ -60,19 +58,4 @@ def _same_target(a: object, b: object) -> bool:
     """Whether two sinks write to the same serial port (two buses on one port would interleave their packets),
     however the port is named: ``/dev/ttyUSB0`` and a ``/dev/serial/by-id/...`` link to it are one port."""
     pa, pb = getattr(getattr(a, "bus", None), "path", None), getattr(getattr(b, "bus", None), "path", None)
-    if pa is None or pb is None:
-        return False
-    return pa == pb or port_identity(pa) == port_identity(pb)
-
-
-def port_identity(path: str | os.PathLike) -> tuple:
-    """What a port path names: the device number of a character device (however it is reached), else the file
-    (``st_dev``, ``st_ino``) of one that exists, else the path with its links resolved."""
-    real = os.path.realpath(os.fspath(path))
-    try:
-        st = os.stat(real)
-    except OSError:
-        return ("path", real)
-    if stat.S_ISCHR(st.st_mode):
-        return ("chr", st.st_rdev)
-    return ("file", st.st_dev, st.st_ino)
+    return pa is not None and pb is not None and (pa == pb or same_file(pa, pb))
