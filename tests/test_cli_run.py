@@ -142,3 +142,38 @@ def test_run_with_speculate_from_a_config_file(tmp_path):
     c = json.loads(metrics.read_text())["counters"]
     assert c.get("model_errors", 0) == 0 and c["inferences"] > 40, c
     assert c["speculative_windows"] >= 0.3 * c["inferences"], c
+
+
+def test_ctrl_c_again_after_the_clean_stop_keeps_exit_status_zero(tmp_path):
+    """QA: a second Ctrl-C shortly after the first (the node already at rest, its recording written) killed the
+    process while the interpreter shut down (Python puts the default action back on the signals it handled), exit
+    130 after a clean stop.  Here SIGINT keeps arriving every few milliseconds until the process has gone."""
+    port = _free_udp_port()
+    rec = tmp_path / "rec.npz"
+    cmd = [sys.executable, "-m", "b2h_robot", "run", "--source", f"udp://127.0.0.1:{port}?profile=nao",
+           "--sink", f"record:{rec}?hands=leap_right", "--log-format", "json"]  # fmt: skip
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        line = proc.stderr.readline()
+        while line and '"node_open"' not in line:
+            line = proc.stderr.readline()
+        for k in range(30):
+            tx.sendto(json.dumps({"t": k / 60, "joints": {"LShoulderPitch": 1.2}}).encode(), ("127.0.0.1", port))
+            time.sleep(1 / 60)
+        proc.send_signal(signal.SIGINT)
+        while line and '"node_stopped"' not in line:
+            line = proc.stderr.readline()
+        assert '"node_stopped"' in line
+        t0 = time.monotonic()
+        while proc.poll() is None and time.monotonic() - t0 < 20:
+            proc.send_signal(signal.SIGINT)  # the impatient second (third, ...) Ctrl-C
+            time.sleep(0.002)
+        err = proc.stderr.read()
+    finally:
+        tx.close()
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    assert "interrupted" not in err
+    assert load_clip(rec).n_frames > 0  # the recording is whole

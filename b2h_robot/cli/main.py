@@ -80,9 +80,30 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def ignore_signals_while_exiting() -> None:
+    """Once the command has finished (a node stopped cleanly, its recordings written), a Ctrl-C or SIGTERM must not
+    turn the exit status into 130 / 143: while the interpreter shuts down (tens of milliseconds with MuJoCo and
+    onnxruntime loaded) Python has put the default action back on the signals it handled, so a second Ctrl-C shortly
+    after the first killed the process after its clean stop.  Ignored signals stay ignored through that shutdown."""
+    import signal
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
+
+
 def main(argv: list[str] | None = None) -> int:
+    """The console script (``argv`` None: the process's own arguments, and the process ends after it) or a call
+    with a list of arguments (tests, other programs: their signal handlers are left alone)."""
+    code = _main(argv)
+    if argv is None:
+        ignore_signals_while_exiting()
+    return code
+
+
+def _main(argv: list[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    args._program = argv is None  # the process ends after the command (run: its own handlers give way to ignoring)
     if not getattr(args, "_run", None):
         parser.print_help()
         return 2

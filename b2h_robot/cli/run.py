@@ -181,6 +181,7 @@ def run(args: argparse.Namespace) -> int:
         node.stop()
 
     from b2h_robot.bus.port import BusError
+    from b2h_robot.cli.main import ignore_signals_while_exiting
     from b2h_robot.common.paths import CreatedFolders
 
     made = CreatedFolders()  # the folders --metrics-out and --profile made: removed again while empty if the run fails
@@ -189,20 +190,32 @@ def run(args: argparse.Namespace) -> int:
             if path is not None:  # refused before the run, not after it (the metrics and the profile would be lost);
                 made.check_output_path(path, flag)  # an empty path too (check_named_path), not taken for no file
         profile = node.enable_profile() if args.profile else None
-        signal.signal(signal.SIGINT, _stop)
+        handled = [signal.SIGINT, signal.SIGTERM] + ([signal.SIGUSR1] if hasattr(signal, "SIGUSR1") else [])
+        before = {sig: signal.getsignal(sig) for sig in handled}  # put back at the end: run() called in a process
+        signal.signal(signal.SIGINT, _stop)  # that goes on (tests, a program of the user's) keeps its own handlers
         signal.signal(signal.SIGTERM, _stop)
         if hasattr(signal, "SIGUSR1"):
             signal.signal(signal.SIGUSR1, lambda s, f: node.request_calibration())
         try:  # a port that cannot be bound, a sink's file or option refused at open: an OSError or ValueError, main's
-            metrics = node.run()
-        except BusError as e:  # a servo hand that cannot be opened or is not fit to move (the message says why): the
-            # hardware failing, not a refusal of the input; exit 1
-            made.remove_if_empty()
-            print(f"b2h-robot run: {e}", file=sys.stderr)
-            return 1
-    if args.metrics_out:
-        write_metrics(args.metrics_out, metrics)
-    if profile is not None:
-        write_profile(args.profile, profile)
-        print(profile.table(), file=sys.stderr, end="")
+            try:
+                metrics = node.run()
+            except BusError as e:  # a servo hand that cannot be opened or is not fit to move (the message says why):
+                # the hardware failing, not a refusal of the input; exit 1
+                made.remove_if_empty()
+                print(f"b2h-robot run: {e}", file=sys.stderr)
+                return 1
+            # a signal while the metrics and the profile are written is logged (and node.stop is a no-op now): the
+            # files are still written
+            if args.metrics_out:
+                write_metrics(args.metrics_out, metrics)
+            if profile is not None:
+                write_profile(args.profile, profile)
+                print(profile.table(), file=sys.stderr, end="")
+        finally:
+            if getattr(args, "_program", False):  # the process ends now: no gap with Python's own handlers, in which a
+                ignore_signals_while_exiting()  # second Ctrl-C would raise KeyboardInterrupt (exit 130)
+            else:
+                for sig, handler in before.items():
+                    if handler is not None:  # None: a handler not set from Python, which cannot be put back from here
+                        signal.signal(sig, handler)
     return 1 if node.failed else 0
