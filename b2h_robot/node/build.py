@@ -5,11 +5,10 @@ from __future__ import annotations
 from b2h_robot.common.paths import same_file
 from b2h_robot.node.config import NodeConfig
 from b2h_robot.node.lookahead import check_lookahead
-from b2h_robot.node.loop import Node, PlannedDriver, StreamDriver, sink_hand_profiles
+from b2h_robot.node.loop import Node, PlannedDriver, StreamDriver
 from b2h_robot.node.metrics import NodeMetrics
 from b2h_robot.node.planned import PlannedMotion
 from b2h_robot.node.stream import StreamingInference
-from b2h_robot.retarget.pipeline import check_one_profile_per_name
 from b2h_robot.sinks.registry import make_sink
 from b2h_robot.sources.registry import make_source
 
@@ -49,9 +48,7 @@ def build_node(cfg: NodeConfig, *, generator=None, lookahead_option: str = "stre
         sink.set_rate(cfg.loop.rate_hz)
         sinks.append(sink)
         uris.append(uri)
-    # two different files under one hand name would meet in one pipeline: refused now, before any sink opens
-    check_one_profile_per_name([(u, p) for u, s in zip(uris, sinks, strict=True) for _, p in sink_hand_profiles(s)])
-    return Node(driver, sinks, cfg.loop, metrics=metrics)
+    return Node(driver, sinks, cfg.loop, metrics=metrics, sink_labels=uris)  # refuses two profiles under one name
 
 
 def _same_target(a: object, b: object) -> bool:

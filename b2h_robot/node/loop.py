@@ -255,9 +255,21 @@ class Node:
         config: LoopConfig | None = None,
         *,
         metrics: NodeMetrics | None = None,
+        sink_labels: list[str] | None = None,
     ) -> None:
+        """``sink_labels``: how errors name each sink (the URIs the user gave; default: each sink's name)."""
+        from b2h_robot.retarget.pipeline import check_one_profile_per_name
+
         self.driver = driver
         self.sinks = list(sinks)
+        labels = [s.name for s in self.sinks] if sink_labels is None else list(sink_labels)
+        if len(labels) != len(self.sinks):
+            raise ValueError(f"sink_labels: {len(labels)} labels for {len(self.sinks)} sinks")
+        # the profile each sink loaded (a file given by path included), not one reloaded by name from hw/; two
+        # different files under one hand name would meet in one pipeline: refused now, before any sink opens
+        self._hand_profiles = [(label, h, prof) for label, s in zip(labels, self.sinks, strict=True)
+                               for h, prof in sink_hand_profiles(s)]  # fmt: skip
+        self._profile_by_name = check_one_profile_per_name([(who, prof) for who, _, prof in self._hand_profiles])
         self.cfg = config or LoopConfig()
         self.cfg.validate()
         if metrics is None:
@@ -297,15 +309,11 @@ class Node:
     # -- lifecycle ---------------------------------------------------------------------------------
 
     def open(self) -> None:
-        from b2h_robot.retarget.pipeline import check_one_profile_per_name
-
-        # the profile each sink loaded (a file given by path included), not one reloaded by name from hw/
-        used = [(s.name, h, prof) for s in self.sinks for h, prof in sink_hand_profiles(s)]
-        by_name = check_one_profile_per_name([(who, prof) for who, _, prof in used])
+        used = self._hand_profiles
         hands = list(dict.fromkeys(h for _, h, _ in used))
         first = {h: prof for _, h, prof in reversed(used)}  # the first sink's profile of each hand
         for h in hands:
-            self.pipelines[h] = HandPipeline(by_name[first[h].name])
+            self.pipelines[h] = HandPipeline(self._profile_by_name[first[h].name])
         for s in self.sinks:
             bind = getattr(s, "bind_node_metrics", None)  # sinks that record the node's metrics (MCAP)
             if callable(bind):
