@@ -72,6 +72,29 @@ def test_run_refuses_a_video_over_a_recording_and_a_calibration_over_the_metrics
     assert not (tmp_path / "v.mp4").exists() and not (tmp_path / "c.toml").exists()
 
 
+def test_run_refuses_outputs_over_an_arm_profile_file_and_a_planned_replay(tmp_path, capsys, monkeypatch):
+    """Each source names the files it reads (``Source.input_paths``): an arm profile given by path and the clip a
+    planned run replays are inputs like the streamed replay's clip."""
+    import shutil
+
+    from b2h_robot.sources.arm_profile import load_arm_profile
+
+    monkeypatch.chdir(tmp_path)
+    arm = tmp_path / "my_arm.toml"
+    shutil.copy(load_arm_profile("nao").source_path, arm)
+    before = _digest(arm)
+    assert main(["run", "--source", f"udp://127.0.0.1:0?profile={arm}", "--duration", "1",
+                 "--metrics-out", str(arm)]) == 2  # fmt: skip
+    assert f"--metrics-out: {arm} is the source's arm profile (profile=)" in capsys.readouterr().err
+    assert _digest(arm) == before
+    clip = _clip(tmp_path, "plan.npz")
+    before = _digest(clip)
+    assert main(["run", "--mode", "planned", "--source", "replay:plan.npz?speed=0", "--duration", "1",
+                 "--sink", "record:plan.npz"]) == 2  # fmt: skip
+    assert "record:plan.npz: plan.npz is the replay source's file (replay:plan.npz)" in capsys.readouterr().err
+    assert _digest(clip) == before
+
+
 # ------------------------------------------------------------------ hw
 
 

@@ -93,40 +93,14 @@ def _apply_overrides(cfg, args):
     return cfg
 
 
-def _source_paths(uri: str) -> tuple[list[tuple[str, Path]], list[tuple[str, Path]]]:
-    """The files a source URI (already checked by its scheme) reads and writes, ``(what, path)`` pairs: a replay
-    source's file, an arm profile given as a path (``profile=``, ``arm=``), a VMC source's ``calibration_out``."""
-    from urllib.parse import parse_qsl
-
-    from b2h_robot.common.uri import parse_uri
-
-    scheme = uri.partition(":")[0].lower()
-    keys = {k: (str, "") for k, _ in parse_qsl(uri.partition("?")[2], keep_blank_values=True)}
-    p = parse_uri(uri, scheme, keys)
-    inputs: list[tuple[str, Path]] = []
-    outputs: list[tuple[str, Path]] = []
-    if scheme == "replay" and p.rest:
-        inputs.append((f"the replay source's file ({uri})", Path(p.rest).expanduser()))
-    for key in ("profile", "arm"):  # a profile's name is no file; a path to one is
-        if p.params.get(key) and Path(p.params[key]).is_file():
-            inputs.append((f"the source's arm profile ({key}=)", Path(p.params[key])))
-    if scheme == "vmc" and p.params.get("calibration_out", "").strip():
-        outputs.append((f"{uri.partition('?')[0]}: option calibration_out", Path(p.params["calibration_out"])))
-    return inputs, outputs
-
-
-def refuse_overwriting(cfg, args, sinks) -> None:
+def refuse_overwriting(cfg, args, node) -> None:
     """A ValueError when one of the run's output files (a recording, a video or its PNG folder, ``--metrics-out``,
     ``--profile``, a VMC calibration) is one of its inputs (the replayed clip, the config, the model, an arm profile)
     or another of its outputs: checked before anything is opened or written."""
     from b2h_robot.common.paths import refuse_overwriting_inputs
     from b2h_robot.model import model_path
 
-    inputs, outputs = _source_paths(cfg.source)
-    for s in sinks:
-        paths = getattr(s, "output_paths", None)
-        if callable(paths):
-            outputs += paths()
+    inputs, outputs = node.file_paths()  # the source's files, the sinks' outputs
     for flag, path in (("--metrics-out", args.metrics_out), ("--profile", args.profile)):
         if path is not None and path.strip():  # an empty path is refused by name later (check_named_path)
             outputs.append((flag, Path(path)))
@@ -174,7 +148,7 @@ def run(args: argparse.Namespace) -> int:
     setup_logging(cfg.log_level, cfg.log_format)
     where = "--lookahead" if args.lookahead is not None else f"{cfg.path or '[stream]'}: stream.lookahead_frames"
     node = build_node(cfg, lookahead_option=where)
-    refuse_overwriting(cfg, args, node.sinks)  # nothing is opened or written yet
+    refuse_overwriting(cfg, args, node)  # nothing is opened or written yet
 
     def _stop(signum, _frame):
         log_event("signal", signal=signal.Signals(signum).name)

@@ -33,7 +33,8 @@ def build_node(cfg: NodeConfig, *, generator=None, lookahead_option: str = "stre
         clip = source.clip  # a ReplaySource (checked by the config: planned needs replay:)
         motion = PlannedMotion.from_generator(clip.arms, clip.fps, gen, ood_prior=cfg.stream.ood_prior)
         speed = cfg.planned_speed if cfg.planned_speed is not None else (source.speed or 1.0)
-        driver = PlannedDriver(motion, speed=speed, loop=source.loop, paced=source.paced)
+        driver = PlannedDriver(motion, speed=speed, loop=source.loop, paced=source.paced,
+                               input_paths=source.input_paths())  # fmt: skip
     else:
         driver = StreamDriver(source, StreamingInference(gen, cfg.stream, metrics=metrics, rate_hz=cfg.loop.rate_hz))
     sinks: list = []

@@ -10,6 +10,8 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 if TYPE_CHECKING:
+    from pathlib import Path
+
     from b2h_robot.node.metrics import NodeMetrics
     from b2h_robot.node.stream import StreamOutput
 
@@ -51,6 +53,11 @@ class Driver(Protocol):
 
     def first_time(self) -> float | None:
         """Unpaced: the time of the first input (None: there is none)."""
+        ...
+
+    def file_paths(self) -> tuple[list[tuple[str, Path]], list[tuple[str, Path]]]:
+        """The files it reads and writes, ``(what, path)`` pairs (its source's: a replayed clip, an arm profile, a
+        calibration to write), checked by ``b2h-robot run`` against the run's other outputs before it starts."""
         ...
 
     def advance_to(self, t: float) -> int:

@@ -35,6 +35,7 @@ import sys
 import threading
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from b2h_robot.model.ood import EASED_THRESHOLD
@@ -96,6 +97,9 @@ class StreamDriver:
     def name(self) -> str | None:
         """The source's name as it is now: a UDP source bound to port 0 names the port it got once open."""
         return self.source.name
+
+    def file_paths(self) -> tuple[list[tuple[str, Path]], list[tuple[str, Path]]]:
+        return self.source.input_paths(), self.source.output_paths()
 
     def open(self) -> None:
         self.source.open()
@@ -185,14 +189,27 @@ class PlannedDriver:
     last_arrival_s = None  # no input stream
     last_input_s = None
 
-    def __init__(self, motion: PlannedMotion, *, speed: float = 1.0, loop: bool = False, paced: bool = True) -> None:
+    def __init__(
+        self,
+        motion: PlannedMotion,
+        *,
+        speed: float = 1.0,
+        loop: bool = False,
+        paced: bool = True,
+        input_paths: list[tuple[str, Path]] | None = None,
+    ) -> None:
+        """``input_paths``: the files the motion was read from (its source's :meth:`Source.input_paths`)."""
         if not (math.isfinite(speed) and speed > 0):
             raise ValueError(f"planned speed must be > 0, got {speed}")
         self.motion, self.speed, self.loop, self.paced = motion, float(speed), bool(loop), bool(paced)
+        self._input_paths = list(input_paths or [])
         self.name = f"planned ({motion.n_frames} frames at {motion.fps:g} fps)"
         self._t0: float | None = None
         self._done = False
         self._ood = OodTally(EASED_THRESHOLD)
+
+    def file_paths(self) -> tuple[list[tuple[str, Path]], list[tuple[str, Path]]]:
+        return list(self._input_paths), []
 
     def open(self) -> None:
         pass
@@ -293,6 +310,16 @@ class Node:
             if isinstance(self.driver, StreamDriver):
                 self.driver.stream.profile = self.profile
         return self.profile
+
+    def file_paths(self) -> tuple[list[tuple[str, Path]], list[tuple[str, Path]]]:
+        """The files the run reads and writes, ``(what, path)`` pairs: its source's (a replayed clip, an arm
+        profile; a VMC calibration to write) and each sink's outputs (a recording, a video, a frames folder)."""
+        inputs, outputs = self.driver.file_paths()
+        for s in self.sinks:
+            paths = getattr(s, "output_paths", None)
+            if callable(paths):
+                outputs = outputs + paths()
+        return inputs, outputs
 
     # -- control (thread- and signal-safe) ---------------------------------------------------------
 

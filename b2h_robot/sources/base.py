@@ -12,6 +12,7 @@ import time
 from abc import ABC, abstractmethod
 from collections import Counter
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -80,6 +81,14 @@ class Source(ABC):
     def request_calibration(self) -> bool:
         """Capture a calibration from the next frame (VMC: the T-pose); False when the source has none."""
         return False
+
+    def input_paths(self) -> list[tuple[str, Path]]:
+        """The files this source reads, ``(what, path)``: a run refuses outputs over them (``b2h-robot run``)."""
+        return []
+
+    def output_paths(self) -> list[tuple[str, Path]]:
+        """The files this source writes, ``(what, path)``: checked against the run's inputs and other outputs."""
+        return []
 
     @property
     def finished(self) -> bool:

@@ -43,7 +43,10 @@ def read_arm_motion(path: str | Path) -> Clip:
 class ReplaySource(Source):
     name = "replay"
 
-    def __init__(self, clip: Clip, *, speed: float = 1.0, loop: bool = False, name: str = "replay") -> None:
+    def __init__(
+        self, clip: Clip, *, speed: float = 1.0, loop: bool = False, name: str = "replay", path: Path | None = None
+    ) -> None:
+        """``path``: the file the clip was read from (None for a clip made in memory)."""
         super().__init__()
         if not np.isfinite(speed) or speed < 0:
             raise ValueError(f"speed must be >= 0 (0 = unpaced), got {speed}")
@@ -53,6 +56,7 @@ class ReplaySource(Source):
         self.speed = float(speed)
         self.loop = bool(loop)
         self.name = name
+        self.path = path
         self._arms = np.asarray(clip.arms, dtype=np.float64)
         self._n = clip.n_frames
         self._next = 0  # index of the next frame to release (counts across loops)
@@ -61,6 +65,9 @@ class ReplaySource(Source):
     @property
     def paced(self) -> bool:
         return self.speed > 0
+
+    def input_paths(self) -> list[tuple[str, Path]]:
+        return [] if self.path is None else [(f"the replay source's file ({self.name})", self.path)]
 
     def open(self) -> None:
         self._t0 = time.monotonic()
@@ -114,4 +121,4 @@ def from_uri(uri: str) -> ReplaySource:
         where = "" if path.is_absolute() else f" (a relative path is read from the folder the node runs in, {cwd})"
         raise UriError(f"{uri}: no such file {p.rest}{where}")
     clip = read_arm_motion(path)
-    return ReplaySource(clip, speed=p.params["speed"], loop=p.params["loop"], name=f"replay:{p.rest}")
+    return ReplaySource(clip, speed=p.params["speed"], loop=p.params["loop"], name=f"replay:{p.rest}", path=path)

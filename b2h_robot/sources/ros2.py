@@ -21,6 +21,7 @@ profile reads).
 from __future__ import annotations
 
 import time
+from pathlib import Path
 from typing import Any
 
 from b2h_robot.common.uri import UriError, parse_uri, uri_value_errors
@@ -63,6 +64,10 @@ class Ros2Source(Ros2Endpoint, Source):
         self._state = self.profile.initial_state()
         self._node = None
         self._sub = None
+
+    def input_paths(self) -> list[tuple[str, Path]]:
+        path = self.profile.source_path
+        return [] if path is None else [("the source's arm profile (arm=)", path)]
 
     def open(self) -> None:
         if self._node is not None:

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -74,6 +75,10 @@ class UdpJsonSource(UdpSource):
         super().__init__(host, port, max_datagram_bytes=max_datagram_bytes)
         self.profile = profile
         self._state = profile.initial_state() if profile is not None else {}
+
+    def input_paths(self) -> list[tuple[str, Path]]:
+        path = None if self.profile is None else self.profile.source_path
+        return [] if path is None else [("the source's arm profile (profile=)", path)]
 
     def poll(self) -> list[ArmFrame]:
         out: list[ArmFrame] = []

@@ -277,6 +277,10 @@ class VmcSource(UdpSource):
         self._layout_hit = False
         self._futile_layouts = 0
 
+    def output_paths(self) -> list[tuple[str, Path]]:
+        out = self.calibration_out
+        return [] if out is None else [(f"{self.name}: option calibration_out", out)]
+
     def open(self) -> None:
         if self.calibration_out is not None:  # refused at start, not when the performer stands in the T-pose
             check_output_path(self.calibration_out, "calibration_out")
