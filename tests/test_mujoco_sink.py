@@ -127,7 +127,7 @@ def test_two_hands_sink_renders_a_composed_video_and_pngs(tmp_path):
     from b2h_robot.sim.render import read_video
 
     video, fps = read_video(vid)
-    assert video.shape[0] == 10 and video.shape[1] == 120 and video.shape[2] > 160  # arm panel beside the sim
+    assert video.shape == (10, 120, 160, 3)  # the arm panel beside the sim, inside the requested frame
     assert fps == pytest.approx(30.0)
     pngs = sorted(frames.glob("frame_*.png"))
     assert len(pngs) == 10

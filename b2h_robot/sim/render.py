@@ -123,7 +123,8 @@ def save_png(path: str | Path, image: np.ndarray) -> Path:
 
 
 class VideoWriter:
-    """MP4 (H.264) writer; frames are RGB uint8 arrays of one size (even sizes are padded by ffmpeg)."""
+    """MP4 (H.264) writer; frames are RGB uint8 arrays of one size (an odd width or height is scaled up to the next
+    even size by imageio: H.264 in yuv420p needs even sizes)."""
 
     def __init__(self, path: str | Path, fps: float = 30.0):
         if not (np.isfinite(fps) and fps > 0):
@@ -352,7 +353,8 @@ def compose_frame(
 
     ``sim_image`` is a rendered frame ``(H, W, 3)``; ``arms_aa`` (6, 3) and optional ``hands_aa``
     (2, 16, 3) are canonical axis-angles.  Pass the same ``panel`` (an :class:`ArmPanel` of height H) for
-    every frame of a video to avoid rebuilding the figure.
+    every frame of a video to avoid rebuilding the figure.  The result is the panel's width wider than
+    ``sim_image``: the mujoco sink renders its view that much narrower, so that its frames are the requested size.
     """
     img = np.asarray(sim_image, dtype=np.uint8)
     if img.ndim != 3 or img.shape[2] != 3:

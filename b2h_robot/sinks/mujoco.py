@@ -27,14 +27,18 @@ error.  Options:
 ``frames``      folder to write every rendered frame to as PNG (``frame_000000.png``, ...)
 ``fps``         video frame rate (default 30, or the tick rate if lower; the sim is sampled every ``rate / fps``
                 ticks, so an fps above the tick rate is refused: the video would play faster than real time)
-``width``       ``height``: size of the simulated view in pixels (default 640 x 480; upper_body's inset is scaled
-                to fit, a frame too small for it (under 52 x 64) is refused unless ``compose=0``)
+``width``       ``height``: size in pixels of the frames written (video and PNGs), for every scene and with or
+                without ``compose`` (default 640 x 480).  The stick figure is drawn inside that frame: for
+                upper_body an inset scaled to fit (a frame under 52 x 64 is refused unless ``compose=0``), for the
+                other scenes a strip on the left as tall as the frame and at most 0.4 of its width, the simulated
+                view taking the rest (a frame under 70 x 40 is refused unless ``compose=0``)
 ``hand``        upper_body only: the hands at the wrists, ``leap`` (default), ``amazinghand``, ``gripper``,
                 ``allegro``, ``shadow``
 ``camera``      a camera of the model (upper_body: ``front`` (default), ``straight``, ``hands``; two_hands:
                 ``three_quarter`` (default), ``front``, ``close``, ``top``)
-``compose``     1 (default) adds the stick figure of the input arms and predicted hands: beside the
-                simulated hands, or as an inset in the top-left corner for upper_body; 0 = sim only
+``compose``     1 (default) adds the stick figure of the input arms and predicted hands: left of the
+                simulated hands, or as an inset in the top-left corner for upper_body; 0 = sim only (the
+                simulated view is then the whole ``width`` x ``height`` frame)
 ``shadows``     1 renders the key light's shadows (slower offscreen); default 0
 ``substeps``    physics steps per node tick (default: enough for steps of at most 2 ms)
 ``rate``        node tick rate in Hz (default: the node's, set through :meth:`~MujocoSink.set_rate`; 60 standalone)
@@ -83,10 +87,40 @@ INSET_HEIGHT_PX = 120  # ... but at least this tall when the frame has room for 
 INSET_MIN_HEIGHT_PX = 40  # the smallest inset drawn: a frame with no room for it is refused (or compose=0)
 INSET_MARGIN_PX = 12  # the inset's distance from the frame's edges (sim.render.inset_frame's margin)
 DEFAULT_FPS = 30.0
+BESIDE_PANEL_MAX_WIDTH_FRACTION = 0.4  # the stick figure beside the simulated view: at most this share of the width
+BESIDE_PANEL_MIN_HEIGHT_PX = INSET_MIN_HEIGHT_PX  # the smallest stick figure drawn beside the simulated view ...
+SIM_VIEW_MIN_WIDTH_PX = 16  # ... and the narrowest simulated view next to it (SceneRenderer's smallest)
 
 
 def _inset_width(h: int) -> int:
     return 2 * int(round(0.36 * h))  # sim.render.ArmPanel's width for a height h
+
+
+BESIDE_PANEL_MIN_WIDTH_PX = _inset_width(BESIDE_PANEL_MIN_HEIGHT_PX)
+
+
+def beside_panel_width(width: int, height: int) -> int | None:
+    """The width of the stick figure drawn beside the simulated view (single hands, two_hands) in a ``width`` x
+    ``height`` frame: as tall as the frame, its own width for that height (:class:`~b2h_robot.sim.render.ArmPanel`)
+    but at most :data:`BESIDE_PANEL_MAX_WIDTH_FRACTION` of the frame's width (even); the simulated view gets the
+    rest, so the composed frame is ``width`` x ``height``.  None when the frame has no room for a panel of at least
+    :data:`BESIDE_PANEL_MIN_WIDTH_PX` x :data:`BESIDE_PANEL_MIN_HEIGHT_PX` and a view of
+    :data:`SIM_VIEW_MIN_WIDTH_PX`."""
+    cap_px = 2 * (int(BESIDE_PANEL_MAX_WIDTH_FRACTION * width + 1e-9) // 2)
+    panel_px = min(_inset_width(height), cap_px)
+    if height < BESIDE_PANEL_MIN_HEIGHT_PX or panel_px < BESIDE_PANEL_MIN_WIDTH_PX:
+        return None
+    if width - panel_px < SIM_VIEW_MIN_WIDTH_PX:
+        return None
+    return panel_px
+
+
+def smallest_beside_frame() -> tuple[int, int]:
+    """The smallest ``(width, height)`` a single-hand or two_hands video with the stick figure beside it can have."""
+    w = SIM_VIEW_MIN_WIDTH_PX
+    while beside_panel_width(w, BESIDE_PANEL_MIN_HEIGHT_PX) is None:
+        w += 1
+    return w, BESIDE_PANEL_MIN_HEIGHT_PX
 
 
 def inset_height(width: int, height: int) -> int | None:
@@ -185,13 +219,21 @@ class MujocoSink(Sink):
         self._rate_given = rate_hz is not None  # an explicit rate must agree with the node's (set_rate)
         self.rate_hz = 60.0 if rate_hz is None else float(rate_hz)
         self._renders = self.render_path is not None or self.frames_dir is not None
-        self._inset_h: int | None = None
+        self._inset_h: int | None = None  # upper_body: the stick figure as an inset inside the frame
+        self._beside_w: int | None = None  # other scenes: the stick figure's strip left of the simulated view
         if self._renders and self.compose and hand == UPPER_BODY:
             self._inset_h = inset_height(self.width, self.height)
             if self._inset_h is None:
                 w, h = smallest_inset_frame()
                 raise ValueError(f"{self.name}: options width={self.width}&height={self.height} leave no room for the "
                                  f"stick-figure inset: give at least width={w}&height={h}, or compose=0")  # fmt: skip
+        elif self._renders and self.compose:
+            self._beside_w = beside_panel_width(self.width, self.height)
+            if self._beside_w is None:
+                w, h = smallest_beside_frame()
+                raise ValueError(f"{self.name}: options width={self.width}&height={self.height} leave no room for the "
+                                 f"stick figure beside the simulated view: give at least width={w}&height={h}, or "
+                                 "compose=0")  # fmt: skip
         if self._rate_given:
             self._check_fps(self.rate_hz, "option rate")
         self.use_viewer, self.menagerie, self.shadows = bool(viewer), bool(menagerie), bool(shadows)
@@ -268,11 +310,16 @@ class MujocoSink(Sink):
         if self.render_path is not None or self.frames_dir is not None:
             from b2h_robot.sim.render import ArmPanel, SceneRenderer, VideoWriter
 
+            # the written frame is width x height: the stick figure beside the simulated view takes its strip
+            # out of the width (beside_panel_width); upper_body's inset is drawn inside the view (inset_height)
+            sim_width_px = self.width - (self._beside_w or 0)
             self._renderer = SceneRenderer(
-                self.scene, width=self.width, height=self.height, camera=self.camera, shadows=self.shadows
+                self.scene, width=sim_width_px, height=self.height, camera=self.camera, shadows=self.shadows
             )
-            if self.compose:  # upper body: an inset that fits the frame (inset_height); else beside, as tall
-                self._panel = ArmPanel(self._inset_h if self._inset_h is not None else self.height)
+            if self._inset_h is not None:
+                self._panel = ArmPanel(self._inset_h)
+            elif self._beside_w is not None:
+                self._panel = ArmPanel(self.height, self._beside_w)
             if self.render_path is not None:
                 self._writer = VideoWriter(self.render_path, fps=self.fps)
             if self.frames_dir is not None:
