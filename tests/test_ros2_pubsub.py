@@ -288,3 +288,45 @@ def test_ros_localhost_only_keeps_node_on_loopback(domain, monkeypatch):
     finally:
         sink.close()
     assert msg["position"] == profile.rest_rad.tolist()
+
+
+def test_go_rest_moves_to_rest_within_the_velocity_caps(domain):
+    """QA: at shutdown the sink published the rest pose as one target, a jump at whatever speed the robot's
+    controller allows.  Now it ramps there from the last command, one JointState per tick at the node's rate,
+    each step within the hand's caps; with no command ever published it publishes nothing."""
+    from b2h_robot.ros2.msgs import JointState
+    from b2h_robot.ros2.node import Ros2Node
+    from b2h_robot.ros2.qos import PROFILES
+
+    sink = sink_from_uri(f"ros2:/hand_rest?hand=leap_right&domain={domain}&discovery=0")
+    sink.set_rate(50.0)
+    sink.open()
+    try:
+        with Ros2Node("rest_reader", domain_id=domain) as reader:
+            sub = reader.create_subscription("/hand_rest", JointState, PROFILES["default"])
+            assert sub.wait_for_match(1, 10.0) and sink.publisher.wait_for_match(1, 10.0)
+            sink.go_rest()  # nothing commanded yet: nothing to undo
+            assert sink.rest_commands == 0
+            prof = sink.profile
+            far = prof.lower_rad + 0.9 * (prof.upper_rad - prof.lower_rad)  # far from rest on every joint
+            sink.write(_frame(0, 2.0, RobotCommand("leap_right", prof.joint_names, far, 2.0), np.random.default_rng(3)))
+            import threading
+
+            ramp = threading.Thread(target=sink.go_rest)  # taken as it comes: the reader keeps the last 10 only
+            ramp.start()
+            got: list = []
+            deadline = time.monotonic() + 8.0
+            while (ramp.is_alive() or len(got) < 1 + sink.rest_commands) and time.monotonic() < deadline:
+                got += sub.take()
+                time.sleep(0.005)
+            ramp.join()
+    finally:
+        sink.close()
+    q = np.array([m.position for m in got])
+    assert len(q) == 1 + sink.rest_commands and sink.rest_commands > 5
+    np.testing.assert_allclose(q[0], far)
+    np.testing.assert_allclose(q[-1], prof.rest_rad, atol=1e-12)  # it arrived
+    steps = np.abs(np.diff(q, axis=0))
+    assert np.all(steps <= prof.velocity_cap_rad_s / 50.0 + 1e-9), steps.max(axis=0)
+    stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in got]
+    assert np.all(np.diff(stamps) > 0)  # node-clock stamps go on from the last frame's

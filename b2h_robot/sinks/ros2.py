@@ -18,6 +18,7 @@ The DDS transport is configured as for any CycloneDDS program, by ``CYCLONEDDS_U
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -31,6 +32,9 @@ from b2h_robot.sinks.base import NodeFrame, Sink
 from b2h_robot.skeleton.joints import HAND_JOINTS, HANDS
 
 STAMPS = ("node", "wall")
+#: The longest the move to the rest pose at shutdown may take, s (as the servo sinks' ``rest_duration_s``): a hand
+#: with slow caps far from rest stops short of it, within its caps, rather than holding the shutdown longer.
+REST_DURATION_S = 3.0
 _PARAMS: dict[str, tuple[type, Any]] = {
     "hand": (str, None),
     "human": (str, None),
@@ -78,6 +82,9 @@ class Ros2Sink(Ros2Endpoint, Sink):
         self._last_pub = self._last_human_pub = None
         self._last_t_s = 0.0
         self.frames_without_command = 0
+        self.rest_commands = 0  # JointStates published by go_rest
+        self._q_last: np.ndarray | None = None  # the last published command (go_rest ramps from it)
+        self._rate_hz = 60.0  # the node's tick rate (set_rate): go_rest publishes at it
 
     # ------------------------------------------------------------------ lifecycle
     def open(self) -> None:
@@ -123,21 +130,40 @@ class Ros2Sink(Ros2Endpoint, Sink):
                     f"{self.hand} joints {self.profile.joint_names}"
                 )
             self._pub.publish(joint_state(self.profile.joint_names, cmd.q_rad, stamp_s, self.frame_id))
+            self._q_last = np.array(cmd.q_rad, dtype=np.float64)
         if self._human_pub is not None:
             hands = np.asarray(frame.hands_aa, dtype=np.float64).reshape(-1)
             if hands.shape != (len(HUMAN_JOINT_NAMES),):
                 raise ValueError(f"{self.name}: hands_aa must be (2, 16, 3), got {np.shape(frame.hands_aa)}")
             self._human_pub.publish(joint_state(HUMAN_JOINT_NAMES, hands, stamp_s, self.frame_id))
 
+    def set_rate(self, rate_hz: float) -> None:
+        self._rate_hz = float(rate_hz)
+
     def go_rest(self) -> None:
-        """Publish the profile's rest pose once (the robot's controller moves the hand there)."""
-        if self._pub is None:
+        """Move the hand to the profile's rest pose within its velocity caps: from the last published command, one
+        JointState per tick at the node's rate, through the safety stage (the hand's limits and caps), for at most
+        :data:`REST_DURATION_S`.  Blocks while it publishes.  Nothing is published when no command was: the node
+        never moved the hand, and a rest target from an unknown pose could be a jump."""
+        if self._pub is None or self._q_last is None:
             return
+        from b2h_robot.retarget.safety import SafetyStage
         from b2h_robot.ros2.msgs import joint_state
 
-        self._pub.publish(
-            joint_state(self.profile.joint_names, self.profile.rest_rad, self._stamp_s(self._last_t_s), self.frame_id)
-        )
+        prof = self.profile
+        dt_s = 1.0 / self._rate_hz
+        need_s = float(np.max(np.abs(prof.rest_rad - self._q_last) / prof.velocity_cap_rad_s))
+        n = max(1, math.ceil(min(need_s, REST_DURATION_S) / dt_s))
+        stage = SafetyStage(prof)
+        stage.start_from(self._q_last, 0.0)
+        t0 = time.monotonic()
+        for k in range(1, n + 1):
+            q = stage.apply(prof.rest_rad, k * dt_s)
+            self._pub.publish(joint_state(prof.joint_names, q, self._stamp_s(self._last_t_s + k * dt_s), self.frame_id))
+            self.rest_commands += 1
+            if np.array_equal(q, prof.rest_rad):
+                break
+            time.sleep(max(0.0, t0 + k * dt_s - time.monotonic()))
 
     def close(self) -> None:
         if self._node is not None:
@@ -153,6 +179,7 @@ class Ros2Sink(Ros2Endpoint, Sink):
             "domain_id": self.domain_id,
             "qos": self.qos.name,
             "frames_without_command": self.frames_without_command,
+            "rest_commands": self.rest_commands,
         }
         pub, human = self._pub or self._last_pub, self._human_pub or self._last_human_pub
         if pub is not None:  # counts survive close(), so the node's final metrics have them
