@@ -146,8 +146,9 @@ def run(args: argparse.Namespace) -> int:
     # one line, exit 2 (nothing is opened before node.run, which closes what it opened)
     cfg = _apply_overrides(load_config(args.config), args)
     setup_logging(cfg.log_level, cfg.log_format)
-    where = "--lookahead" if args.lookahead is not None else f"{cfg.path or '[stream]'}: stream.lookahead_frames"
-    node = build_node(cfg, lookahead_option=where)
+    origin = cfg.path or "[stream]"
+    where = "--lookahead" if args.lookahead is not None else f"{origin}: stream.lookahead_frames"
+    node = build_node(cfg, lookahead_option=where, window_option=f"{origin}: stream.window_frames")
     refuse_overwriting(cfg, args, node)  # nothing is opened or written yet
 
     def _stop(signum, _frame):

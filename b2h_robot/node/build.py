@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from b2h_robot.common.paths import same_file
 from b2h_robot.node.config import NodeConfig
-from b2h_robot.node.lookahead import check_lookahead
+from b2h_robot.node.lookahead import check_lookahead, check_window
 from b2h_robot.node.loop import Node, PlannedDriver, StreamDriver
 from b2h_robot.node.metrics import NodeMetrics
 from b2h_robot.node.planned import PlannedMotion
@@ -21,11 +21,19 @@ def load_generator(path: str | None, threads: int = 1):
     return HandGenerator(path, intra_op_threads=threads)
 
 
-def build_node(cfg: NodeConfig, *, generator=None, lookahead_option: str = "stream.lookahead_frames") -> Node:
-    """Source (or planned trajectory), generator, sinks; nothing is opened until :meth:`Node.run`.  The lookahead
-    is checked against the model's streaming window, refused naming ``lookahead_option`` (``--lookahead``, or the
-    config file's field)."""
+def build_node(
+    cfg: NodeConfig,
+    *,
+    generator=None,
+    lookahead_option: str = "stream.lookahead_frames",
+    window_option: str = "stream.window_frames",
+) -> Node:
+    """Source (or planned trajectory), generator, sinks; nothing is opened until :meth:`Node.run`.  The streaming
+    window is checked against the model, refused naming ``window_option`` (the config file's field), then the
+    lookahead against that window, refused naming ``lookahead_option`` (``--lookahead``, or the config file's
+    field)."""
     gen = generator if generator is not None else load_generator(cfg.model_path, cfg.model_threads)
+    check_window(cfg.stream.window_frames, gen, window_option)
     check_lookahead(cfg.stream.lookahead_frames, gen, lookahead_option, cfg.stream.window_frames)
     metrics = NodeMetrics()
     source = make_source(cfg.source)

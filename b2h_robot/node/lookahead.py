@@ -26,8 +26,8 @@ import numpy as np
 from b2h_robot.node.stream import StreamConfig, StreamingInference, batches_windows
 from b2h_robot.sources.base import ArmFrame
 
-__all__ = ["StreamingPredictor", "check_lookahead", "lookahead_problem", "parse_lookaheads", "streaming_predictors",
-           "streaming_window", "DEFAULT_LOOKAHEADS"]
+__all__ = ["StreamingPredictor", "check_lookahead", "check_window", "lookahead_problem", "parse_lookaheads",
+           "streaming_predictors", "streaming_window", "DEFAULT_LOOKAHEADS"]
 
 DEFAULT_LOOKAHEADS = (0, 2, 4, 8, 16, 32)
 
@@ -45,6 +45,25 @@ def lookahead_problem(value: object, window: int) -> str | None:
         return (f"must be an integer in [0, {window - 1}] frames (below the model's streaming window, {window} "
                 f"frames), got {value!r}")  # fmt: skip
     return None
+
+
+def check_window(window_frames: int, generator, option: str) -> None:
+    """A ValueError naming ``option`` (``stream.window_frames``, with the config file's path) unless ``generator`` can
+    run windows of ``window_frames`` frames (0 = its streaming window): a positive multiple of 4 up to its trained
+    window, on a graph with a dynamic time axis unless it is the model's own window."""
+    frames = streaming_window(generator, window_frames)
+    if frames == generator.window_frames:
+        return
+    trained_frames = int(getattr(generator, "trained_window_frames", generator.window_frames))
+    if frames <= 0 or frames % 4 or frames > trained_frames:
+        own_frames = streaming_window(generator)
+        raise ValueError(f"{option}: must be 0 (the model's streaming window, {own_frames} frames) or a positive "
+                         f"multiple of 4 up to the model's trained window of {trained_frames} frames, got "
+                         f"{window_frames!r}")  # fmt: skip
+    try:
+        generator.with_window(frames)
+    except ValueError as e:  # a graph whose time axis is fixed (the message names the model and what to do)
+        raise ValueError(f"{option} = {window_frames!r}: {e}") from None
 
 
 def check_lookahead(value: object, generator, option: str, window_frames: int = 0) -> None:
