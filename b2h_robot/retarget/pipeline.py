@@ -11,13 +11,13 @@ failure, holds the last good command (counted in :meth:`metrics`).
 
 from __future__ import annotations
 
-import os
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from b2h_robot.common.paths import same_file
 from b2h_robot.profiles.hand import RETARGET_METHODS, HandProfile, load_hand_profile
 from b2h_robot.retarget.base import Retargeter
 from b2h_robot.retarget.command import RobotCommand
@@ -42,7 +42,7 @@ def same_hand_profile(a: HandProfile, b: HandProfile) -> bool:
     """Whether two loaded profiles are one: the same file (however its path is spelled) or files of the same text.
     Two different files with one ``hand.name`` would meet under one name in ``NodeFrame.robot``."""
     pa, pb = Path(a.source_path), Path(b.source_path)
-    if os.path.realpath(pa) == os.path.realpath(pb):
+    if same_file(pa, pb):  # through any spelling, link or hard link
         return True
     try:
         return pa.read_bytes() == pb.read_bytes()
