@@ -14,7 +14,7 @@ import pytest
 from b2h_robot.cli.main import main
 from b2h_robot.evaluate.dataset import collect_clips
 from b2h_robot.formats.bvh import read_bvh
-from b2h_robot.formats.clip import FPS_RANGE, Clip, ClipFormatError, fps_problem, load_clip, save_clip
+from b2h_robot.formats.clip import FPS_RANGE, Clip, ClipFormatError, check_fps, fps_problem, load_clip, save_clip
 from b2h_robot.formats.datasets import read_csv_rows
 from b2h_robot.formats.files import read_text_file
 from b2h_robot.formats.joint_maps import load_joint_map
@@ -203,8 +203,6 @@ def test_the_ends_of_the_fps_range_are_accepted(tmp_path):
 
 
 def test_one_rule_words_every_frame_rate_check(tmp_path, capsys):
-    from b2h_robot.train.official import check_fps as check_fps_option
-
     assert fps_problem(1) is None and fps_problem(30.0) is None and fps_problem(np.float64(1000.0)) is None
     for bad in (0, -30, 0.5, 1000.5, float("nan"), float("inf")):
         assert fps_problem(bad) == f"must be a plausible frame rate, 1 to 1000 fps, got {bad:g}"
@@ -218,8 +216,8 @@ def test_one_rule_words_every_frame_rate_check(tmp_path, capsys):
         load_clip(p)
     assert str(e.value) == f"{p}: key 'fps' {rule}"
     with pytest.raises(ValueError) as e:
-        check_fps_option(5000.0, "--fps")
-    assert str(e.value) == f"--fps {rule}"
+        check_fps(5000.0, "--fps", "value")  # an option's value (import-official --fps)
+    assert str(e.value) == f"--fps: value {rule}"
     good = save_clip(Clip(fps=30.0, arms=_arms()), tmp_path / "good.npz")
     rc, err = _cli(["convert", str(good), "--out", str(tmp_path / "x.npz"), "--fps", "5000"], capsys)
     assert rc == 2 and f"b2h-robot convert: --fps {rule}" in err

@@ -83,21 +83,20 @@ def test_fps_out_of_range_is_refused_before_anything_is_read(tmp_path, capsys, f
                "--out", str(tmp_path / "x.onnx"), f"--fps={fps}"])
     assert rc == 2
     line = _error_line(capsys, "import-official")
-    assert "--fps must be a plausible frame rate, 1 to 1000 fps, got " in line, line
+    assert "--fps: value must be a plausible frame rate, 1 to 1000 fps, got " in line, line
     assert not (tmp_path / "x.onnx").exists()
 
 
 def test_the_library_checks_fps_too(files, tmp_path):
-    from b2h_robot.train.official import check_fps, import_official
+    from b2h_robot.train.official import import_official
 
     d, _ = files
-    assert check_fps(30) == 30.0 and check_fps(1000.0) == 1000.0 and check_fps("25") == 25.0
-    for bad in (0.0, -1.0, float("nan"), float("inf"), "1e6"):
-        with pytest.raises(ValueError, match="^fps must be a plausible frame rate, 1 to 1000 fps, got "):
-            check_fps(bad)
-    for bad in (True, "fast", None):
-        with pytest.raises(ValueError, match="^fps must be a number, got "):
-            check_fps(bad)
+    for bad in (0.0, -1.0, float("nan"), float("inf"), 1e6):  # formats.clip.check_fps: the one frame-rate check
+        with pytest.raises(ValueError, match="^import_official: fps must be a plausible frame rate, 1 to 1000 fps"):
+            import_official(d / "ck.pth", d / "pre.npz", tmp_path / "x.onnx", fps=bad)
+    for bad in (True, "25", None):
+        with pytest.raises(ValueError, match="^import_official: fps must be a number, got "):
+            import_official(d / "ck.pth", d / "pre.npz", tmp_path / "x.onnx", fps=bad)
     with pytest.raises(ValueError, match="fps must be"):
         import_official(d / "ck.pth", d / "pre.npz", tmp_path / "x.onnx", fps=0.0)
     assert not (tmp_path / "x.onnx").exists()

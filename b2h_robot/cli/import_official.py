@@ -42,13 +42,14 @@ def run(args: argparse.Namespace) -> int:
     from b2h_robot.train import require_torch
 
     require_torch()
-    from b2h_robot.train.official import check_fps, import_official
+    from b2h_robot.formats.clip import check_fps
+    from b2h_robot.train.official import write_official_onnx
 
-    fps = check_fps(args.fps, "--fps")  # the options first, before the checkpoint is read
+    fps = check_fps(args.fps, "--fps", "value")  # the options first, before the checkpoint is read (once)
     refuse_overwriting_inputs([("--out", args.out)], [("the checkpoint", args.checkpoint),
                                                       ("--preprocess", args.preprocess)])
     check_onnx_out(args.out)
     with output_file(args.out, "--out") as out:  # its folder made if need be: removed again if the import fails
-        path = import_official(args.checkpoint, args.preprocess, out, fps=fps)
+        path = write_official_onnx(args.checkpoint, args.preprocess, out, fps=fps)
     print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)", file=sys.stderr)
     return 0

@@ -23,7 +23,6 @@ built with exactly the official key layout and shapes, not on the released weigh
 
 from __future__ import annotations
 
-import contextlib
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +31,7 @@ import torch
 from torch import nn
 
 from b2h_robot.formats.body2hands import ADAM_HAND_INDEX, ADAM_TRANSPOSE, N_ADAM_HAND_JOINTS
-from b2h_robot.formats.clip import fps_problem, read_npz
+from b2h_robot.formats.clip import check_fps, read_npz
 from b2h_robot.train.export import export_onnx
 from b2h_robot.train.nets import OFFICIAL_IMAGE_DIM, Generator, GeneratorConfig
 from b2h_robot.train.torch_io import load_weights_only
@@ -43,19 +42,6 @@ PREPROCESS_KEYS = ("body_mean_X", "body_std_X", "body_mean_Y", "body_std_Y")
 #: how the official generator's training data is recorded in the imported model's ``b2h.training_data``
 OFFICIAL_SPLIT = ("the authors' training split of the Body2Hands release (the official checkpoint; "
                   "not trained or re-split by b2h-robot)")
-
-
-def check_fps(fps: Any, what: str = "fps") -> float:
-    """``fps`` as the frame rate recorded in the model: a number (or a number's text, ``"25"``) in
-    :data:`~b2h_robot.formats.clip.FPS_RANGE`, else a ValueError naming ``what`` (``--fps``) and the value
-    (:func:`~b2h_robot.formats.clip.fps_problem`)."""
-    if isinstance(fps, str):
-        with contextlib.suppress(ValueError):
-            fps = float(fps)
-    problem = fps_problem(fps)
-    if problem is not None:
-        raise ValueError(f"{what} {problem}")
-    return float(fps)
 
 
 def official_training_data_record() -> dict[str, Any]:
@@ -226,11 +212,17 @@ def _check_finite_output(model: OfficialAdapter, where: str) -> None:
 
 
 def import_official(ckpt: str | Path, preprocess: str | Path, out: str | Path, *, fps: float = 30.0) -> Path:
-    """Convert the official checkpoint + statistics to ONNX at ``out``.
+    """Convert the official checkpoint + statistics to ONNX at ``out``, ``fps`` checked first
+    (:func:`~b2h_robot.formats.clip.check_fps`, before the checkpoint is read): :func:`write_official_onnx`.
 
     The model's ``b2h.training_data`` records the Body2Hands release (CC BY-NC 4.0, non-commercial) as its training
     data, so that ``info``/``eval`` print its licence; :func:`export_onnx` prints the non-commercial notice once."""
-    fps = check_fps(fps)
+    return write_official_onnx(ckpt, preprocess, out, fps=check_fps(fps, "import_official", "fps"))
+
+
+def write_official_onnx(ckpt: str | Path, preprocess: str | Path, out: str | Path, *, fps: float) -> Path:
+    """:func:`import_official` once ``fps`` has been checked (``b2h-robot import-official`` checks its ``--fps``
+    with the other options, so the value is checked once on each path)."""
     model = build_official_model(ckpt, preprocess)
     cfg = model.generator.config
     training_data = {
