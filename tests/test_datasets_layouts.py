@@ -342,3 +342,24 @@ def test_eval_reads_a_dataset_root_given_twice_once(tmp_path, capsys):
     assert f"note: --data names the same data more than once; read once, dropped: {root} (given twice)" in cap.err
     twice = json.loads(cap.out)
     assert twice["clips"] == once["clips"] and len(once["clips"]) == 3
+
+
+def test_amass_root_is_listed_once_and_the_listing_passed_to_the_scan(tmp_path):
+    """find_root lists the subjects and their files; scan reads that listing instead of listing the folders again
+    (a take added after the listing is not in it), and a plain folder still scans as before."""
+    from b2h_robot.formats.datasets import amass
+
+    trees.write_amass(tmp_path / "amass")
+    for root, speakers in ((tmp_path / "amass", 5), (tmp_path / "amass" / "GRAB", 2)):
+        listing = amass.find_root(root)
+        assert isinstance(listing, amass.Listing) and listing.root == root
+        before = amass.scan(root)
+        assert len(before.speakers()) == speakers
+        late = sorted(root.rglob("*_stageii.npz"))[0]
+        extra = late.with_name("late_stageii.npz")
+        extra.write_bytes(late.read_bytes())
+        ds = amass.scan(listing)
+        assert [t.name for t in ds.takes] == [t.name for t in before.takes] and ds.root == root
+        assert extra in [t.path for t in amass.scan(root).takes]  # a fresh scan of the folder lists it
+        extra.unlink()
+    assert detect_dataset(tmp_path / "amass").takes == amass.scan(tmp_path / "amass").takes

@@ -158,14 +158,15 @@ def layout_names() -> list[str]:
 
 
 def detect_dataset(path: str | Path) -> Dataset | None:
-    """The dataset whose official layout is at ``path`` (scanned), or None when none matches."""
+    """The dataset whose official layout is at ``path`` (scanned), or None when none matches.  A layout's ``find_root``
+    gives what its ``scan`` reads (the root folder, or for AMASS the root's listing), so a root is listed once."""
     p = Path(path)
     if not p.is_dir():
         return None
     for layout in _layouts():
-        root = layout.find_root(p)
-        if root is not None:
-            return layout.scan(root)
+        found = layout.find_root(p)
+        if found is not None:
+            return layout.scan(found)
     return None
 
 

@@ -15,6 +15,7 @@ for hand motion, so subjects are held out.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 from b2h_robot.formats.clip import Clip, ClipFormatError
@@ -36,15 +37,13 @@ def _is_take(f: Path) -> bool:
     return f.suffix == ".npz" and f.stem.endswith(_SUFFIXES)
 
 
-def _subject_dirs(p: Path) -> list[tuple[str, Path]]:
-    """(subset, subject folder) pairs at ``p`` as a subset or as a folder of subsets."""
-    direct = sorted(d for d in p.iterdir() if d.is_dir() and any(_is_take(f) for f in d.glob("*.npz")))
-    if direct:
-        return [(p.name, d) for d in direct]
-    out = []
-    for s in sorted(d for d in p.iterdir() if d.is_dir()):
-        out += [(s.name, d) for d in sorted(s.iterdir()) if d.is_dir() and any(_is_take(f) for f in d.glob("*.npz"))]
-    return out
+#: a folder and its ``*.npz`` files, listed once
+_Listed = tuple[Path, list[Path]]
+
+
+def _npz_dirs(p: Path) -> list[_Listed]:
+    """The folders in ``p``, each with its ``*.npz`` files (sorted)."""
+    return [(d, sorted(d.glob("*.npz"))) for d in sorted(p.iterdir()) if d.is_dir()]
 
 
 def _is_shape_file(f: Path) -> bool:
@@ -52,26 +51,46 @@ def _is_shape_file(f: Path) -> bool:
     return f.suffix == ".npz" and (f.name == "shape.npz" or f.stem.endswith("_stagei"))
 
 
-def _holds_shape_files_only(d: Path) -> bool:
-    files = list(d.glob("*.npz"))
-    return any(_is_shape_file(f) for f in files) and not any(_is_take(f) for f in files)
+def _holds_takes(files: list[Path]) -> bool:
+    return any(_is_take(f) for f in files)
 
 
-def _shape_only_dirs(p: Path) -> list[Path]:
-    """Subject folders at ``p`` (as a subset or a folder of subsets) holding AMASS shape files and no take."""
-    direct = sorted(d for d in p.iterdir() if d.is_dir() and _holds_shape_files_only(d))
-    if direct:
-        return direct
-    return [d for s in sorted(d for d in p.iterdir() if d.is_dir()) for d in sorted(s.iterdir())
-            if d.is_dir() and _holds_shape_files_only(d)]
+def _holds_shape_files_only(files: list[Path]) -> bool:
+    return any(_is_shape_file(f) for f in files) and not _holds_takes(files)
 
 
-def find_root(p: Path) -> Path | None:
-    """``p`` when it holds AMASS subjects, those with only shape files included (refused by :func:`scan`)."""
+@dataclass(frozen=True)
+class Listing:
+    """What an AMASS root holds, listed once (by :func:`find_root`) and passed on to :func:`scan`: the subject folders
+    with takes as ``(subset, folder, its .npz files)`` and those holding only body-shape files, at ``root`` as a
+    subset or as a folder of subsets."""
+
+    root: Path
+    subjects: list[tuple[str, Path, list[Path]]]
+    shape_only: list[_Listed]
+
+
+def list_root(p: Path) -> Listing:
+    """:class:`Listing` of ``p``: its folders, and their folders only where ``p`` is not one subset."""
+    children = _npz_dirs(p)
+    direct = [(p.name, d, fs) for d, fs in children if _holds_takes(fs)]
+    direct_shapes = [(d, fs) for d, fs in children if _holds_shape_files_only(fs)]
+    nested: list[tuple[str, Path, list[Path]]] = []
+    if not direct or not direct_shapes:  # a folder of subsets: one level further down
+        nested = [(s.name, d, fs) for s, _ in children for d, fs in _npz_dirs(s)]
+    subjects = direct or [(s, d, fs) for s, d, fs in nested if _holds_takes(fs)]
+    shapes = direct_shapes or [(d, fs) for _, d, fs in nested if _holds_shape_files_only(fs)]
+    return Listing(root=p, subjects=subjects, shape_only=shapes)
+
+
+def find_root(p: Path) -> Listing | None:
+    """The :class:`Listing` of ``p`` when it holds AMASS subjects, those with only shape files included (refused by
+    :func:`scan`); None otherwise."""
     try:
-        return p if _subject_dirs(p) or _shape_only_dirs(p) else None
+        listing = list_root(p)
     except OSError:
         return None
+    return listing if listing.subjects or listing.shape_only else None
 
 
 def _read(take: Take) -> Clip:
@@ -80,22 +99,25 @@ def _read(take: Take) -> Clip:
     return read_motion(take.path)
 
 
-def scan(root: Path) -> Dataset:
+def scan(root: Path | Listing) -> Dataset:
+    """The takes of an AMASS root: ``root`` listed already (:func:`find_root`), or a folder, listed here."""
+    listing = root if isinstance(root, Listing) else list_root(Path(root))
+    root = listing.root
     takes = []
-    for subset, sdir in _subject_dirs(root):
+    for subset, sdir, files in listing.subjects:
         speaker = f"{subset}/{sdir.name}"
-        for f in sorted(sdir.glob("*.npz")):
+        for f in files:
             if not _is_take(f):
                 continue
             name = f"{subset}/{sdir.name}/{f.stem}"
             takes.append(Take(path=f, name=name, speaker=speaker, session=name, part=None, meta={"subset": subset}))
     if not takes:
         what = f"{root}: no AMASS takes (*_poses.npz / *_stageii.npz) under <Subset>/<subject>/"
-        shapes = _shape_only_dirs(root)
+        shapes = listing.shape_only
         if shapes:
             names = sorted({"shape.npz" if f.name == "shape.npz" else "*_stagei.npz"
-                            for d in shapes for f in d.glob("*.npz") if _is_shape_file(f)})
-            example = next(f for f in sorted(shapes[0].glob("*.npz")) if _is_shape_file(f))
+                            for _, files in shapes for f in files if _is_shape_file(f)})
+            example = next(f for f in shapes[0][1] if _is_shape_file(f))
             what += (f": only {' and '.join(names)} files, which hold body shapes, not motion "
                      f"({len(shapes)} subject folder(s), e.g. {example}); the takes are the subsets' motion files")
         raise ClipFormatError(what)
