@@ -89,6 +89,23 @@ def test_body2hands_bad_take_is_skipped_and_named_and_the_others_are_split(tmp_p
     assert body2hands_dirs(root) == [root / "conan" / "train", root / "oliver" / "train"]
 
 
+def test_two_independent_body2hands_scans_in_one_process_each_name_their_skipped_takes(tmp_path, capsys):
+    """The "skipped" lines belong to a scan, not to the process: a second scan (another command run in-process,
+    eval after train) names the bad take again; one scan listed twice names it once."""
+    root, bad = _release_with_a_bad_speaker(tmp_path)
+    line = f"skipped {bad / 'full_bodies2.npy'}: an empty file, not an .npy array file"
+    good = [root / "conan" / "train", root / "oliver" / "train"]
+    assert body2hands_dirs(root) == good
+    assert capsys.readouterr().err.count(line) == 1
+    assert body2hands_dirs(root) == good  # an independent scan: reports its own skipped take
+    assert capsys.readouterr().err.count(line) == 1
+    from b2h_robot.formats.body2hands import Body2HandsScan
+
+    scan = Body2HandsScan(root)
+    assert scan.listed() == good and scan.listed() == good
+    assert capsys.readouterr().err.count(line) == 1  # once per scan, however often it is listed
+
+
 def test_body2hands_without_a_usable_take_is_refused_naming_the_first_bad_file(tmp_path):
     root, bad = _release_with_a_bad_speaker(tmp_path)
     for spk in ("conan", "oliver"):

@@ -163,9 +163,6 @@ def _without_prefix(msg: str, path: Path) -> str:
     return msg[len(head):] if msg.startswith(head) else msg
 
 
-_REPORTED: set[tuple[str, str]] = set()  # skipped takes already named on stderr (once per process)
-
-
 def body2hands_takes(p: Path) -> tuple[list[Path], list[tuple[Path, str]]]:
     """The usable Body2Hands data folders at or under ``p`` and the skipped ones as ``(file, reason)``."""
     good, bad = [], []
@@ -178,28 +175,40 @@ def body2hands_takes(p: Path) -> tuple[list[Path], list[tuple[Path, str]]]:
     return good, bad
 
 
+class Body2HandsScan:
+    """One scan of the Body2Hands takes at or under ``root``: the usable folders (``good``), the skipped ones as
+    ``(file, reason)`` (``bad``, from :func:`body2hands_takes` unless given), and which of those this scan has named
+    on stderr: :meth:`listed` names each once however often it is called, and another scan names its own."""
+
+    def __init__(self, root: Path, good: list[Path] | None = None, bad: list[tuple[Path, str]] | None = None) -> None:
+        self.root = Path(root)
+        if good is None or bad is None:
+            good, bad = body2hands_takes(self.root)
+        self.good, self.bad = good, bad
+        self._reported: set[tuple[str, str]] = set()
+
+    def listed(self) -> list[Path]:
+        """The usable takes, the bad ones named on stderr (``skipped FILE: reason``) the first time; every candidate
+        when none is usable, so that reading one names its file."""
+        if not self.good:
+            return body2hands_candidates(self.root)
+        for f, why in self.bad:  # named where the takes are read (train, eval)
+            if (str(f), why) not in self._reported:
+                self._reported.add((str(f), why))
+                print(f"skipped {f}: {why}", file=sys.stderr, flush=True)
+        return self.good
+
+
 def body2hands_dirs(p: Path) -> list[Path]:
     """The Body2Hands data folders at or under ``p`` (``p`` itself, ``<speaker>/train``,
-    ``video_data/<speaker>/train``) that can be read.
+    ``video_data/<speaker>/train``) that can be read: :meth:`Body2HandsScan.listed` of a new scan.
 
     A bad take (an empty, truncated or wrong-shaped ``.npy``, see :func:`body2hands_problem`) beside usable
-    ones is left out and named once on stderr (``skipped FILE: reason``), as the other dataset readers skip
+    ones is left out and named on stderr (``skipped FILE: reason``), as the other dataset readers skip
     bad takes.  When no take is usable all of them are returned, so that reading them names the file
     (the dataset scan, :func:`b2h_robot.formats.datasets.body2hands.scan`, refuses such a root up front).
     """
-    return listed_takes(p, *body2hands_takes(p))
-
-
-def listed_takes(p: Path, good: list[Path], bad: list[tuple[Path, str]]) -> list[Path]:
-    """:func:`body2hands_dirs` from a scan already made (:func:`body2hands_takes` of ``p``): the usable takes, the
-    bad ones named once on stderr; every candidate when none is usable."""
-    if not good:
-        return body2hands_candidates(p)
-    for f, why in bad:  # named where the takes are read (train, eval), once however often they are listed
-        if (str(f), why) not in _REPORTED:
-            _REPORTED.add((str(f), why))
-            print(f"skipped {f}: {why}", file=sys.stderr, flush=True)
-    return good
+    return Body2HandsScan(p).listed()
 
 
 def refuse_without_usable_take(p: Path, good: list[Path], bad: list[tuple[Path, str]]) -> None:

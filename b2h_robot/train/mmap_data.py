@@ -33,10 +33,10 @@ from b2h_robot.evaluate.dataset import (
     split_clips,
 )
 from b2h_robot.formats.body2hands import (
+    Body2HandsScan,
     arms_from_b2h,
     body2hands_takes,
     hands_from_b2h,
-    listed_takes,
     pair_problem,
 )
 from b2h_robot.formats.clip import ClipFormatError
@@ -203,7 +203,7 @@ class Body2HandsMmap:
             found, bad = body2hands_takes(root)  # one scan of the takes' headers
             if not found and not bad:  # no Body2Hands layout at all: a folder of clips, or a clip
                 raise ClipFormatError(mmap_needs_a_root(p))
-            folders += listed_takes(root, found, bad)
+            folders += Body2HandsScan(root, found, bad).listed()
             skipped += [(str(f), why) for f, why in bad] if found else []
         speakers = []
         for d in folders:
