@@ -425,3 +425,23 @@ def test_a_checkpoint_that_cannot_be_written_is_a_failure_while_running(corp, tm
     rc, _, err = _train(capsys, "--data", corp, "--out", tmp_path / "r", *TINY)
     assert rc == 1 and "b2h-robot train: [Errno 28] No space left on device" in err and "Traceback" not in err
     assert "OUT/last.pt, if there is one, is the last epoch written" in err
+
+
+def test_a_real_short_checkpoint_write_is_exit_1_and_leaves_no_partial_file(corp, tmp_path):
+    """A checkpoint write cut short for real (a file size limit, as a full disk: torch's zip writer raises a
+    RuntimeError, not an OSError) is the one-line failure of exit 1, and the partial last.pt.tmp is removed."""
+    import resource
+    import subprocess
+    import sys
+
+    def limit() -> None:  # Python ignores SIGXFSZ, so a write past the limit fails with EFBIG
+        resource.setrlimit(resource.RLIMIT_FSIZE, (200_000, 200_000))
+
+    out = tmp_path / "r"
+    p = subprocess.run([sys.executable, "-m", "b2h_robot", "train", "--data", str(corp), "--out", str(out), *TINY],
+                       preexec_fn=limit, capture_output=True, text=True, timeout=300)
+    last = p.stderr.strip().splitlines()[-1]
+    assert p.returncode == 1, p.stderr
+    assert last.startswith(f"b2h-robot train: {out / 'last.pt'}: the checkpoint could not be written"), last
+    assert "OUT/last.pt, if there is one, is the last epoch written" in last and "Traceback" not in p.stderr
+    assert not list(out.glob("*.tmp")) and not (out / "last.pt").exists()

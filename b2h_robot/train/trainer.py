@@ -19,6 +19,7 @@ the export writes into the model file (``b2h.ood``).
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import json
 import math
@@ -574,9 +575,22 @@ class Trainer:
         return st
 
     def save(self, path: Path) -> None:
+        """Write the checkpoint to ``path`` through ``path.tmp`` (the old ``path`` stays whole until the new one is);
+        a write that fails or is interrupted removes the partial ``.tmp`` again.  torch's writer reports a short write
+        (a full disk, a file size limit) as a RuntimeError: it is raised as the OSError it is."""
+        state = self.state()
         tmp = path.with_name(path.name + ".tmp")
-        torch.save(self.state(), tmp)
-        tmp.replace(path)
+        try:
+            try:
+                torch.save(state, tmp)
+            except RuntimeError as e:
+                raise OSError(f"{path}: the checkpoint could not be written, the disk full or a file size limit? "
+                              f"(torch.save: {str(e).strip()})") from e
+            tmp.replace(path)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                tmp.unlink(missing_ok=True)
+            raise
 
     def resume(self, path: str | Path, ck: dict[str, Any] | None = None) -> None:
         """Continue the run of checkpoint ``path``; ``ck``: its contents when the caller has read them already
