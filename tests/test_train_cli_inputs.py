@@ -445,3 +445,19 @@ def test_a_real_short_checkpoint_write_is_exit_1_and_leaves_no_partial_file(corp
     assert last.startswith(f"b2h-robot train: {out / 'last.pt'}: the checkpoint could not be written"), last
     assert "OUT/last.pt, if there is one, is the last epoch written" in last and "Traceback" not in p.stderr
     assert not list(out.glob("*.tmp")) and not (out / "last.pt").exists()
+
+
+def test_resume_applies_this_runs_lr_and_records_the_one_used(corp, tmp_path, capsys):
+    """--resume --lr X trains on at X and the checkpoint's config says X (the optimiser's saved state used to put
+    the old rate back silently while the config recorded X)."""
+    out = tmp_path / "r"
+    rc, _, err = _train(capsys, "--data", corp, "--out", out, *TINY)
+    assert rc == 0, err
+    rc, _, err = _train(capsys, "--data", corp, "--out", out, *TINY[2:], "--epochs", "2", "--resume", "--lr", "0.003")
+    assert rc == 0, err
+    ck = load_checkpoint(out / "last.pt")
+    assert ck["epoch"] == 2 and ck["config"]["lr"] == 0.003
+    assert {g["lr"] for k in ("g_optimizer", "d_optimizer") for g in ck[k]["param_groups"]} == {0.003}
+    assert "learning rate 0.003 (--lr) from here on; the run was trained at 0.0001" in err
+    rc, _, err = _train(capsys, "--data", corp, "--out", out, *TINY[2:], "--epochs", "3", "--resume", "--lr", "0.003")
+    assert rc == 0 and "learning rate" not in err

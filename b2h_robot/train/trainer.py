@@ -604,6 +604,15 @@ class Trainer:
             self.ema.load_state_dict(ck["generator_ema"])
         self.g_opt.load_state_dict(ck["g_optimizer"])
         self.d_opt.load_state_dict(ck["d_optimizer"])
+        # the optimisers' saved state carries the old run's learning rate: this run's --lr applies (it is the one
+        # recorded in this run's config), named when it differs
+        saved_lr = float(self.g_opt.param_groups[0]["lr"])
+        for opt in (self.g_opt, self.d_opt):
+            for group in opt.param_groups:
+                group["lr"] = self.cfg.lr
+        if not math.isclose(saved_lr, self.cfg.lr, rel_tol=1e-12):
+            _log(f"note: --resume {path}: learning rate {self.cfg.lr:g} (--lr) from here on; the run was trained at "
+                 f"{saved_lr:g}")
         saved = {k: v.numpy() for k, v in ck["stats"].items()}
         for k, v in saved.items():
             if not np.allclose(v, self.stats[k], atol=1e-5):
