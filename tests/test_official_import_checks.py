@@ -292,3 +292,22 @@ def test_bench_checks_its_options_first(tmp_path, capsys):
         line = _error_line(capsys, "bench")
         assert words in line, (argv, line)
     assert afile.read_text() == "x"
+
+
+def test_a_checkpoint_whose_state_dict_is_not_a_dict_or_is_ours_is_one_line(files, tmp_path, capsys):
+    """A .pth whose 'state_dict' is not a dict was an AttributeError traceback (exit 1); a b2h-robot train checkpoint
+    given by mistake is named as one, with the command that converts it."""
+    import torch
+
+    d, _ = files
+    odd = tmp_path / "odd.pth"
+    torch.save({"state_dict": 5, "epoch": 1}, odd)
+    ours = tmp_path / "ours.pt"
+    torch.save({"format": 1, "epoch": 1, "generator": {}, "g_optimizer": {}, "config": {}}, ours)
+    for ck, why in [(odd, "'state_dict' is a int, expected a dict of tensors (the Body2Hands release)"),
+                    (ours, "a b2h-robot train checkpoint, not the official Body2Hands one: convert it with "
+                           f"b2h-robot export {ours} --out MODEL.onnx")]:
+        rc = main(["import-official", str(ck), "--preprocess", str(d / "pre.npz"), "--out", str(tmp_path / "x.onnx")])
+        line = _error_line(capsys, "import-official")
+        assert rc == 2 and line == f"b2h-robot import-official: {ck}: {why}", line
+    assert not (tmp_path / "x.onnx").exists()

@@ -108,8 +108,14 @@ def load_official_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
     """The generator ``state_dict`` of an official checkpoint (``weights_only`` loading)."""
     path = Path(path)
     ck = load_weights_only(path)  # weights-only; a file that is not a checkpoint: one line naming it
+    if isinstance(ck, dict) and "format" in ck and "generator" in ck and "g_optimizer" in ck:
+        raise ValueError(f"{path}: a b2h-robot train checkpoint, not the official Body2Hands one: convert it with "
+                         f"b2h-robot export {path} --out MODEL.onnx")
     if isinstance(ck, dict) and "state_dict" in ck:
         sd = ck["state_dict"]
+        if not isinstance(sd, dict):
+            raise ValueError(f"{path}: 'state_dict' is a {type(sd).__name__}, expected a dict of tensors (the "
+                             "Body2Hands release)")
     elif isinstance(ck, dict) and all(isinstance(v, torch.Tensor) for v in ck.values()):
         sd = ck  # a bare state_dict
     else:
