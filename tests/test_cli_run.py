@@ -177,3 +177,34 @@ def test_ctrl_c_again_after_the_clean_stop_keeps_exit_status_zero(tmp_path):
     assert proc.returncode == 0, err
     assert "interrupted" not in err
     assert load_clip(rec).n_frames > 0  # the recording is whole
+
+
+def test_unknown_joint_names_in_used_frames_are_not_counted_as_dropped(tmp_path):
+    """QA: a sender whose ``joints`` carried one name the arm profile does not know had every frame counted as
+    dropped (``dropped`` = frames in + garbage) although each was used; now the name is counted as ignored."""
+    port = _free_udp_port()
+    metrics = tmp_path / "m.json"
+    cmd = [sys.executable, "-m", "b2h_robot", "run", "--source", f"udp://127.0.0.1:{port}?profile=nao",
+           "--sink", f"record:{tmp_path / 'r.npz'}", "--metrics-out", str(metrics), "--log-format", "json"]  # fmt: skip
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        line = proc.stderr.readline()
+        while line and '"node_open"' not in line:
+            line = proc.stderr.readline()
+        for k in range(40):
+            joints = {"LShoulderPitch": 1.2 + 0.01 * k, "Foo": 1.0}
+            tx.sendto(json.dumps({"t": k / 60, "joints": joints}).encode(), ("127.0.0.1", port))
+            time.sleep(1 / 60)
+        tx.sendto(b"garbage", ("127.0.0.1", port))
+        time.sleep(0.2)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=20)
+    finally:
+        tx.close()
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    m = json.loads(metrics.read_text())
+    assert m["frames_in"] == 40 and m["dropped"] == 1 and m["rejected"] == {"bad_json": 1}, m
+    assert m["source"]["ignored"] == {"unknown_joint": 40}

@@ -74,7 +74,8 @@ def test_joints_payload_through_the_nao_profile():
     assert np.allclose([lu, ru], [[0, -1, 0]] * 2, atol=1e-6)
     _, lf, _, _ = _dirs(frames[2].arms_aa)
     assert np.allclose(lf, [-1, 0, 0], atol=1e-6)  # left forearm bent toward the midline (the body's right)
-    assert src.counters.rejected["unknown_joint"] == 1  # HeadYaw is not an arm joint of the profile
+    assert src.counters.ignored["unknown_joint"] == 1  # HeadYaw is not an arm joint of the profile
+    assert "unknown_joint" not in src.counters.rejected  # the frame was used: not a refusal
 
 
 def test_a_joints_message_naming_no_known_joint_is_no_frame():
@@ -92,7 +93,7 @@ def test_a_joints_message_naming_no_known_joint_is_no_frame():
         tx.close()
         src.close()
     assert len(frames) == 2 and [f.t_s for f in frames] == [1.0, 1.3]
-    assert src.counters.rejected["no_known_joint"] == 2 and src.counters.rejected["unknown_joint"] == 2
+    assert src.counters.rejected["no_known_joint"] == 2 and src.counters.ignored["unknown_joint"] == 2
 
 
 def test_reachy_profile_zero_hangs_and_pitch_raises_forward():

@@ -47,13 +47,20 @@ class ArmFrame:
 class SourceCounters:
     received: int = 0
     accepted: int = 0
-    rejected: Counter = field(default_factory=Counter)  # reason -> count
+    rejected: Counter = field(default_factory=Counter)  # reason -> count: input refused (the node's ``dropped``)
+    ignored: Counter = field(default_factory=Counter)  # reason -> count: parts of accepted input left unused
 
     def reject(self, reason: str) -> None:
         self.rejected[reason] += 1
 
+    def ignore(self, reason: str) -> None:
+        """Count a part of an accepted frame that was not used (a joint name the arm profile does not know): not a
+        refused frame, so not in ``rejected`` or the node's ``dropped``."""
+        self.ignored[reason] += 1
+
     def as_dict(self) -> dict[str, Any]:
-        return {"received": self.received, "accepted": self.accepted, "rejected": dict(self.rejected)}
+        return {"received": self.received, "accepted": self.accepted, "rejected": dict(self.rejected),
+                "ignored": dict(self.ignored)}  # fmt: skip
 
 
 class Source(ABC):

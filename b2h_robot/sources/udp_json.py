@@ -5,8 +5,9 @@ Two payloads:
 - ``{"t": seconds, "arms": [[x, y, z], ...]}``: six canonical axis-angle vectors (ARM_JOINTS order);
 - ``{"t": seconds, "joints": {"<robot joint>": radians, ...}}``: the robot's own arm joints, mapped
   through an arm profile (``?profile=nao`` or a path; see docs/arm-profiles.md).  Joints a message
-  omits keep their last value; names the profile does not know are ignored and counted
-  (``unknown_joint``); a message naming none that it knows (``{}`` too) is no frame (``no_known_joint``), so that
+  omits keep their last value; names the profile does not know are ignored and counted in
+  ``counters.ignored`` (``unknown_joint``: not a refused frame, not in the node's ``dropped``); a message
+  naming none that it knows (``{}`` too) is no frame (``no_known_joint``), so that
   a sender speaking another robot's names does not keep a stalled stream looking live.
 
 ``t`` is the sender's clock in seconds (any origin, at most :data:`MAX_ABS_T_S` from it: a Unix time fits, a time
@@ -150,7 +151,7 @@ class UdpJsonSource(UdpSource):
             if k in self._state:
                 update[k] = float(v)
             else:
-                self.counters.reject("unknown_joint")
+                self.counters.ignore("unknown_joint")  # the frame is used: not a refusal (not in ``dropped``)
         if not update:  # nothing the profile knows: not a pose, and it must not keep a stalled stream looking live
             raise _Reject("no_known_joint")
         self._state.update(update)
