@@ -8,15 +8,20 @@ it made.  :func:`fit_and_report` trains and prints the summary, the same in both
 
 What a caller gets back: a wrong input raises ``ValueError`` or ``OSError`` (exit 2: the user's to fix), a failure
 while running raises :class:`~b2h_robot.train.trainer.TrainingFailed` (exit 1: a loss that diverged, a checkpoint
-that cannot be written), so that both entry points give one exit status for one cause.
+that cannot be written), so that both entry points give one exit status for one cause.  SIGTERM (``kill``,
+``timeout``, a job scheduler) interrupts a run as Ctrl-C does (:func:`sigterm_interrupts`): a ``KeyboardInterrupt``,
+exit 130.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
-from collections.abc import Callable
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -34,14 +39,35 @@ def run_training(args: argparse.Namespace, launch: Launch) -> int:
     made = CreatedFolders()
     ok = False
     try:
-        prepare_outputs(args, made)
-        cfg = train_args.config_from_args(args)
-        rc = launch(args, cfg, check_checkpoints(args, cfg))
+        with sigterm_interrupts():  # the caller reports the KeyboardInterrupt: "interrupted", exit 130
+            prepare_outputs(args, made)
+            cfg = train_args.config_from_args(args)
+            rc = launch(args, cfg, check_checkpoints(args, cfg))
         ok = rc == 0
         return rc
     finally:
         if not ok:
             made.remove_if_empty()  # a failed run leaves no empty folder it made (its checkpoints stay)
+
+
+@contextmanager
+def sigterm_interrupts() -> Iterator[None]:
+    """While the body runs, SIGTERM (``kill``, ``timeout``, a scheduler ending a job) stops it as Ctrl-C does: a
+    KeyboardInterrupt, so that a checkpoint being written removes its ``.tmp`` (``Trainer.save``), ``OUT/last.pt``
+    stays the last whole epoch and the command exits 130.  The handler before is put back afterwards (also outside the
+    main thread, where no handler can be installed, nothing is changed)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(_signum: int, _frame: object) -> None:
+        raise KeyboardInterrupt
+
+    before = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, before)
 
 
 def fit_and_report(trainer: Any, args: argparse.Namespace, *, main_rank: bool = True) -> dict[str, Any]:
