@@ -208,3 +208,29 @@ def test_unknown_joint_names_in_used_frames_are_not_counted_as_dropped(tmp_path)
     m = json.loads(metrics.read_text())
     assert m["frames_in"] == 40 and m["dropped"] == 1 and m["rejected"] == {"bad_json": 1}, m
     assert m["source"]["ignored"] == {"unknown_joint": 40}
+
+
+def test_a_run_that_fails_at_open_still_writes_its_metrics_naming_why(tmp_path):
+    """QA: a UDP port already held (exit 2) or a servo port that is not there (exit 1) left no --metrics-out, and the
+    node_stopped log line said failed=None; the recorder beside it had nothing to say either."""
+    holder = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    holder.bind(("127.0.0.1", 0))
+    port = holder.getsockname()[1]
+    runs = [
+        (2, ["--source", f"udp://127.0.0.1:{port}", "--sink", f"record:{tmp_path / 'a.npz'}"], str(port)),
+        (1, ["--source", f"udp://127.0.0.1:{_free_udp_port()}", "--sink",
+             f"dynamixel:{tmp_path / 'ttyNOPE'}?hand=leap_right", "--sink", f"record:{tmp_path / 'b.npz'}"], "ttyNOPE"),
+    ]  # fmt: skip
+    try:
+        for k, (code, args, words) in enumerate(runs):
+            metrics = tmp_path / f"m{k}" / "metrics.json"
+            r = subprocess.run([sys.executable, "-m", "b2h_robot", "run", *args, "--duration", "2",
+                                "--metrics-out", str(metrics), "--log-format", "json"],
+                               capture_output=True, text=True, timeout=60)  # fmt: skip
+            assert r.returncode == code, r.stderr
+            stopped = [json.loads(x) for x in r.stderr.splitlines() if '"node_stopped"' in x]
+            assert stopped and words in stopped[-1]["failed"], r.stderr
+            m = json.loads(metrics.read_text())
+            assert words in m["failed"] and m["frames_out"] == 0, m
+    finally:
+        holder.close()

@@ -397,6 +397,10 @@ class Node:
                 self._run_paced()
             else:
                 self._run_virtual()
+        except Exception as e:  # opening or running failed: the log line and the metrics say so (then re-raised)
+            if self.failed is None:
+                self.failed = str(e).strip() or type(e).__name__
+            raise
         finally:
             if prof is not None:
                 prof.thread_stop(LOOP_THREAD)
