@@ -461,3 +461,24 @@ def test_resume_applies_this_runs_lr_and_records_the_one_used(corp, tmp_path, ca
     assert "learning rate 0.003 (--lr) from here on; the run was trained at 0.0001" in err
     rc, _, err = _train(capsys, "--data", corp, "--out", out, *TINY[2:], "--epochs", "3", "--resume", "--lr", "0.003")
     assert rc == 0 and "learning rate" not in err
+
+
+@pytest.mark.parametrize("epochs", ["1", "2"])
+def test_resume_with_no_epochs_left_is_refused_and_leaves_the_run_untouched(corp, tmp_path, capsys, epochs):
+    """--resume --epochs N with N at or below the epochs done trained nothing and exited 0 in silence; it is a wrong
+    input: one line naming last.pt, the epochs done and what to give, exit 2, the run folder as it was."""
+    out = tmp_path / "r"
+    rc, _, err = _train(capsys, "--data", corp, "--out", out, *TINY[2:], "--epochs", "2")
+    assert rc == 0, err
+    before = _snapshot(out)
+    files = sorted(p.name for p in out.iterdir())
+    rc, stdout, err = _train(capsys, "--data", corp, "--out", out, *TINY[2:], "--epochs", epochs, "--resume")
+    line = _refused_up_front(rc, err, f"{out / 'last.pt'} has already done 2 epochs", f"--epochs {epochs} trains "
+                             "nothing: give --epochs above 2")
+    assert "(to export" not in line and stdout == ""
+    assert _snapshot(out) == before and sorted(p.name for p in out.iterdir()) == files
+    rc, _, err = _train(capsys, "--data", corp, "--out", out, *TINY[2:], "--epochs", epochs, "--resume", "--export",
+                        tmp_path / "m.onnx")
+    line = _refused_up_front(rc, err, "give --epochs above 2", f"b2h-robot export {out / 'best.pt'} --out "
+                             f"{tmp_path / 'm.onnx'}")
+    assert not (tmp_path / "m.onnx").exists() and _snapshot(out) == before

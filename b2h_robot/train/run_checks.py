@@ -180,6 +180,12 @@ def check_checkpoints(args: argparse.Namespace, cfg: Any) -> StartCheckpoints:
         last = Path(args.out) / "last.pt"
         start.resume = load_checkpoint(last)
         check_resumable(start.resume, cfg, last)
+        done = int(start.resume["epoch"])
+        if args.epochs <= done:  # the run would train nothing and exit 0 as if it had
+            raise ValueError(f"--resume: {last} has already done {done} epoch{'s' if done != 1 else ''}; --epochs "
+                             f"{args.epochs} trains nothing: give --epochs above {done}"
+                             + (f" (to export it as it is: b2h-robot export {Path(args.out) / 'best.pt'} --out "
+                                f"{args.export})" if args.export is not None else ""))
     elif args.init is not None:
         start.init = load_checkpoint(args.init)
         check_init_compatible(start.init, cfg, args.init)
