@@ -100,6 +100,19 @@ def test_convert_refuses_an_empty_input_path(tmp_path, capsys, monkeypatch, blan
     assert sorted(p.name for p in tmp_path.iterdir()) == ["here.npz"]
 
 
+def test_convert_refuses_a_missing_input_before_converting_anything(tmp_path, capsys, monkeypatch):
+    """QA: ``convert nofile.bvh --out x.npz`` exited 1 (a conversion failure) without the hint every other command's
+    wrong path gets; in a batch the files before it were converted.  Now exit 2, one line, nothing written."""
+    monkeypatch.chdir(tmp_path)
+    _clip(tmp_path / "here.npz")
+    assert main(["convert", "nofile.bvh", "--out", "x.npz"]) == 2
+    err = capsys.readouterr().err
+    assert f"IN nofile.bvh: no such file or folder (relative to {tmp_path})" in err and "B2H_TRACEBACK" in err
+    assert main(["convert", "here.npz", "gone.bvh", "gone2.npz", "--out", "outdir/"]) == 2
+    assert "IN gone.bvh: no such file or folder" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["here.npz"]
+
+
 # --- convert: an upper-case suffix ---------------------------------------------------------------------------------
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -106,6 +107,11 @@ def run(args: argparse.Namespace) -> int:
         if not s.strip():
             raise ValueError(f"IN {s!r}: an empty path names no motion file or folder (it would read the current "
                              "folder); give the file or folder to convert")
+    missing = [s for s in args.inputs if not os.path.lexists(s)]
+    if missing:  # a wrong path is the user's input (exit 2), refused before any file is converted
+        where = "" if Path(missing[0]).is_absolute() else f" (relative to {Path.cwd()})"
+        raise ValueError(f"IN {missing[0]}: no such file or folder{where}"
+                         + (f"; {len(missing) - 1} more missing: {missing[1:4]}" if len(missing) > 1 else ""))
     fps_wrong = None if args.fps is None else fps_problem(args.fps)
     if fps_wrong is not None:
         raise ValueError(f"--fps {fps_wrong}")
