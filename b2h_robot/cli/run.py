@@ -121,16 +121,6 @@ def write_metrics(path: str, metrics: dict) -> None:
     tmp.replace(p)
 
 
-def _write_failed_metrics(path: str, node) -> None:
-    """``--metrics-out`` of a run that raised: written if it can be, never hiding the run's own error."""
-    import sys
-
-    try:
-        write_metrics(path, node.metrics_dict())
-    except Exception as e:  # noqa: BLE001 - the run's error is the one to report
-        print(f"b2h-robot run: --metrics-out {path}: not written ({e})", file=sys.stderr)
-
-
 def write_profile(path: str, profile) -> None:
     import json
     from pathlib import Path
@@ -182,17 +172,10 @@ def run(args: argparse.Namespace) -> int:
         if hasattr(signal, "SIGUSR1"):
             signal.signal(signal.SIGUSR1, lambda s, f: node.request_calibration())
         try:  # a port that cannot be bound, a sink's file or option refused at open: an OSError or ValueError, main's
-            try:
-                metrics = node.run()
-            except Exception as e:
-                # a run that failed once it had started (a port held, a bus unplugged, a sink refused at open) still
-                # leaves its metrics, "failed" naming why, beside the one-line error
-                if args.metrics_out:
-                    _write_failed_metrics(args.metrics_out, node)
-                if not isinstance(e, BusError):
-                    raise
-                # a servo hand that cannot be opened or is not fit to move (the message says why): the hardware
-                # failing, not a refusal of the input; exit 1
+            try:  # a run refused as it opens (a port held, a bus unplugged) writes no --metrics-out or --profile:
+                metrics = node.run()  # nothing ran; the one-line error and the node_stopped log line say why
+            except BusError as e:  # a servo hand that cannot be opened or is not fit to move (the message says why):
+                # the hardware failing, not a refusal of the input; exit 1
                 made.remove_if_empty()
                 print(f"b2h-robot run: {e}", file=sys.stderr)
                 return 1
