@@ -176,3 +176,18 @@ def test_sim_dt_follows_the_node_rate(tmp_path):
     with pytest.raises(RuntimeError, match="after open"):
         s.set_rate(30)
     s.close()
+
+
+def test_a_wrong_camera_is_refused_without_render_too(tmp_path, capsys):
+    """QA: ``mujoco:two_hands?camera=nope`` ran and exited 0 when nothing was rendered (refused only with render=)."""
+    from b2h_robot.cli.main import main
+    from b2h_robot.formats.clip import Clip, save_clip
+
+    arms = np.zeros((30, 6, 3))
+    clip = save_clip(Clip(fps=30.0, arms=arms, hands=np.zeros((30, 2, 16, 3))), tmp_path / "c.npz")
+    assert main(["run", "--source", f"replay:{clip}?speed=0", "--sink", "mujoco:two_hands?camera=nope",
+                 "--duration", "0.5", "--log-level", "error"]) == 2  # fmt: skip
+    err = capsys.readouterr().err
+    assert "mujoco:two_hands: option camera='nope' not in the model; cameras: [" in err and "three_quarter" in err
+    assert main(["run", "--source", f"replay:{clip}?speed=0", "--sink", "mujoco:two_hands?camera=top",
+                 "--duration", "0.5", "--log-level", "error"]) == 0  # fmt: skip

@@ -24,6 +24,18 @@ from b2h_robot.skeleton.joints import FINGER_KEYPOINT_CHAINS
 log = logging.getLogger(__name__)
 
 
+def pick_camera(model: Any, camera: str | None) -> str | None:
+    """The camera a scene is rendered from: ``camera`` (a ValueError naming the model's cameras when it has none of
+    that name), else ``three_quarter`` or ``front`` when the model has one, else None (a free camera framing the
+    hands)."""
+    cams = [model.camera(i).name for i in range(model.ncam)]
+    if camera is None:
+        return next((c for c in ("three_quarter", "front") if c in cams), None)
+    if camera not in cams:
+        raise ValueError(f"camera={camera!r} not in the model; cameras: {cams}")
+    return camera
+
+
 class SceneRenderer:
     """Renders one camera of a scene to RGB arrays ``(height, width, 3) uint8``.
 
@@ -61,11 +73,7 @@ class SceneRenderer:
                 f"offscreen rendering failed ({e}); on a machine without a display set MUJOCO_GL=egl "
                 "(or osmesa) before importing mujoco"
             ) from e
-        cams = [m.camera(i).name for i in range(m.ncam)]
-        if camera is None:
-            camera = next((c for c in ("three_quarter", "front") if c in cams), None)
-        if camera is not None and camera not in cams:
-            raise ValueError(f"camera={camera!r} not in the model; cameras: {cams}")
+        camera = pick_camera(m, camera)
         self.camera_name = camera
         self._free = None if camera is not None else self._frame_sites()
         self.width, self.height = width, height

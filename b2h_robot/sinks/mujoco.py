@@ -307,6 +307,13 @@ class MujocoSink(Sink):
                 self.hand_profiles.get(self.scene_name, self.scene_name), dt_s=dt, substeps=self.substeps,
                 menagerie=self.menagerie,
             )
+        if self.camera is not None:  # a wrong name is refused whether or not anything is rendered
+            from b2h_robot.sim.render import pick_camera
+
+            try:
+                pick_camera(self.scene.model, self.camera)
+            except ValueError as e:
+                raise ValueError(f"{self.name}: option {e}") from None
         if self.render_path is not None or self.frames_dir is not None:
             from b2h_robot.sim.render import ArmPanel, SceneRenderer, VideoWriter
 
