@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import io
+import os
+import shutil
 import sys
 import warnings
 from pathlib import Path
@@ -101,13 +104,42 @@ def export_onnx(
     proto.producer_name = "b2h-robot"
     onnx.checker.check_model(proto)
     out.parent.mkdir(parents=True, exist_ok=True)
-    onnx.save(proto, str(out))
+    save_model(proto, out)
     from b2h_robot.formats.datasets import non_commercial_notice
 
     notice = non_commercial_notice(training_data)  # once per file written, by export, train --export, import-official
     if notice:
         print(f"{out}: {notice}", file=sys.stderr)
     return out
+
+
+def save_model(proto: onnx.ModelProto, path: str | Path) -> Path:
+    """Write ``proto`` to ``path`` whole or not at all: into a temporary file next to it (``NAME.<pid>.tmp``, in the
+    same folder so that the rename stays on one file system), flushed to disk, then ``os.replace``'d over ``path``.
+    A write that fails (a full disk, a file size limit) or is interrupted (Ctrl-C, SIGTERM) removes the temporary
+    and leaves an existing ``path`` as it was; the OSError names ``path``.  A ``path`` that is a symbolic link is
+    written through (its target replaced), and an existing file's permissions are kept.  Every ONNX file this module
+    writes goes through here."""
+    path = Path(path)
+    target = Path(os.path.realpath(path)) if path.is_symlink() else path
+    existed = target.is_file()
+    tmp = target.with_name(f"{target.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as f:
+            onnx.save(proto, f)
+            f.flush()
+            os.fsync(f.fileno())
+        if existed:
+            shutil.copymode(target, tmp)
+        os.replace(tmp, target)
+    except BaseException as e:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        if isinstance(e, OSError):
+            kept = "the existing file is unchanged" if existed else "nothing was written"
+            raise OSError(f"{path}: the ONNX model could not be written ({e.strerror or e}); {kept}") from e
+        raise
+    return path
 
 
 def set_metadata(proto: onnx.ModelProto, values: dict[str, str]) -> None:
@@ -144,7 +176,7 @@ def update_eval_scores(path: str | Path, scores: dict[str, Any], out: str | Path
     merged.update(scores)
     set_metadata(proto, {md.KEY_EVAL: json.dumps(merged, sort_keys=True)})
     target = Path(out) if out is not None else Path(path)
-    onnx.save(proto, str(target))
+    save_model(proto, target)
     if replaced:
         kept = len(merged) - len(scores)
         print(f"note: {target}: {md.KEY_EVAL} scores replaced for {', '.join(map(repr, replaced))} "
@@ -233,7 +265,7 @@ def update_ood_stats(path: str | Path, train_paths: list[str | Path], out: str |
     proto = onnx.load(str(path))
     set_metadata(proto, {md.KEY_OOD: json.dumps(stats.to_dict())})
     target = Path(out) if out is not None else Path(path)
-    onnx.save(proto, str(target))
+    save_model(proto, target)
     return target
 
 
@@ -304,7 +336,7 @@ def fp16_weights_copy(src: str | Path, dst: str | Path, min_size: int = 1024) ->
     proto.graph.node.extend(casts + nodes)
     set_metadata(proto, {"b2h.weights": "float16 storage, float32 compute"})
     onnx.checker.check_model(proto)
-    onnx.save(proto, str(dst))
+    save_model(proto, dst)
     return Path(dst)
 
 
@@ -328,7 +360,7 @@ def fp32_weights_copy(src: str | Path, dst: str | Path) -> Path:
     proto.graph.node.extend(keep_nodes)
     set_metadata(proto, {"b2h.weights": "float32"})
     onnx.checker.check_model(proto)
-    onnx.save(proto, str(dst))
+    save_model(proto, dst)
     return Path(dst)
 
 
@@ -419,7 +451,7 @@ def dynamic_time_copy(src: str | Path, dst: str | Path, stream_window_frames: in
             raise ValueError(f"{src}: at {sw} frames the graph's last 6 output frames differ from the window's")
     out = Path(dst)
     out.parent.mkdir(parents=True, exist_ok=True)
-    onnx.save(proto, str(out))
+    save_model(proto, out)
     return out
 
 
