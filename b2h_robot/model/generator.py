@@ -89,6 +89,25 @@ def open_generator(spec: str | Path | None, option: str = "--model", **kw):
     return HandGenerator(spec, **kw)
 
 
+def _torch_checkpoint_hint(path: Path) -> str | None:
+    """The message for a file that onnxruntime cannot load because it is a PyTorch checkpoint (``torch.save``'s zip
+    archive, whose first entry is ``<name>/data.pkl``, or an old-style pickle), e.g. ``b2h-robot train``'s
+    ``best.pt``: what it is and the export command; None for any other file."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(256)
+    except OSError:
+        return None
+    if head.startswith(b"PK\x03\x04") and b"data.pkl" in head:
+        kind = "a PyTorch training checkpoint (torch.save)"
+    elif head.startswith(b"\x80"):
+        kind = "a Python pickle (an old-style PyTorch checkpoint?)"
+    else:
+        return None
+    onnx = path.with_name(path.stem + (".exported.onnx" if path.suffix.lower() == ".onnx" else ".onnx"))
+    return f"{path}: {kind}, not an ONNX model; export it to one first: b2h-robot export {path} --out {onnx}"
+
+
 class HandGenerator:
     """Body2Hands generator on onnxruntime.
 
@@ -118,6 +137,9 @@ class HandGenerator:
         try:
             self._session = ort.InferenceSession(str(self.path), sess_options=opts, providers=["CPUExecutionProvider"])
         except Exception as e:  # onnxruntime raises its own exception types
+            checkpoint = _torch_checkpoint_hint(self.path)
+            if checkpoint:
+                raise ValueError(checkpoint) from None
             why = " ".join(str(e).split())  # onnxruntime's messages can span lines; an error here is one line
             raise ValueError(f"{self.path}: not a loadable ONNX model ({why})") from None
         raw = self._session.get_modelmeta().custom_metadata_map
