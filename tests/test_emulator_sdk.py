@@ -88,3 +88,25 @@ def test_unplug_makes_the_port_fail_and_replug_brings_it_back():
         port2.setBaudRate(4_000_000)
         assert ph.ping(port2, 0)[1] == dx.COMM_SUCCESS
         port2.closePort()
+
+
+def test_servos_left_idle_for_minutes_still_answer_the_first_ping():
+    """QA: after a few minutes without traffic (``hw emulate`` waiting for the next ``hw scan``) the first packet
+    made every servo integrate its motor model over the whole idle spell in 20 ms steps (30 000 steps for the
+    longest, 600 s) before it answered: the replies came after the SDK's time-out and ``hw scan`` found none.
+    The servos' clock here jumps 600 s ahead, as an idle spell does; every one of them answers at once."""
+    idle = {"s": 0.0}
+
+    def clock() -> float:
+        return time.monotonic() + idle["s"]
+
+    servos = [EmulatedServo(i, "XC330-M288-T", baud_code=6, clock=clock) for i in range(8)]
+    with VirtualBus(DynamixelEmulator(servos)) as vb:
+        port, ph = dx.PortHandler(vb.path), dx.PacketHandler(2.0)
+        assert port.openPort() and port.setBaudRate(4_000_000)
+        assert ph.write1ByteTxRx(port, 3, 64, 1) == (dx.COMM_SUCCESS, 0)  # one servo holding torque
+        for _ in range(2):
+            idle["s"] += 600.0
+            assert [ph.ping(port, i)[1] for i in range(8)] == [dx.COMM_SUCCESS] * 8
+        port.closePort()
+    assert servos[3].temp_c == pytest.approx(25.0, abs=0.5)  # held at rest: no heating, cooled to ambient

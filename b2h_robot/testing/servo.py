@@ -65,6 +65,13 @@ FAULT_BITS = {
 }  # fmt: skip
 
 
+#: Integration step of the motor model while the shaft moves or the current is at its limit, s; and the longest span
+#: integrated at once while the servo only holds still (its temperature relaxes exactly; protection is checked at the
+#: end of each span, so an over-temperature under a steady load is seen at most this late).
+MOTION_STEP_S = 0.02
+REST_SPAN_S = 5.0
+
+
 @dataclass
 class MotorPhysics:
     """Parameters of the emulated motor; defaults give plausible small-servo behaviour."""
@@ -222,17 +229,48 @@ class EmulatedServo:
         return self.model.max_current_ma * lim / 1000.0
 
     def advance(self, now: float | None = None, *, refresh: bool = True) -> None:
-        """Integrate the motor model up to ``now`` (steps of at most 20 ms) and refresh the present registers."""
+        """Integrate the motor model up to ``now`` and refresh the present registers: steps of at most
+        :data:`MOTION_STEP_S` while the shaft moves or the current is at its limit; while the servo only holds still
+        (torque off, or at its goal below the limit) the temperature, the one thing that changes, follows its
+        exact first-order relaxation in spans of up to :data:`REST_SPAN_S`.  A servo left idle for minutes answers
+        its next packet after a few dozen spans, not after 10 000 small steps, which made the first replies after
+        an idle spell later than the host's time-out (``hw scan`` found none)."""
         with self.lock:
             now = self.clock() if now is None else now
             gap = max(0.0, min(now - self._t_last, 600.0))
             self._t_last = now
             while gap > 1e-9:
-                dt = min(gap, 0.02)
+                resting_ma = self._resting_current_ma()
+                dt = min(gap, MOTION_STEP_S if resting_ma is None else REST_SPAN_S)
                 gap -= dt
-                self._step(dt)
+                if resting_ma is None:
+                    self._step(dt)
+                else:
+                    self._hold(dt, resting_ma)
             if refresh:
                 self.refresh()
+
+    def _resting_current_ma(self) -> float | None:
+        """The current of a servo that holds still (None: it moves, or its current is at the limit, where the
+        overload clock runs): 0 with torque off, the external load at its goal."""
+        if self.saturated_s > 0.0:
+            return None
+        if not self.torque_on:
+            return 0.0
+        if abs(self._to_raw(self._get(self.mem, "goal_position")) - self.pos_ticks) > 1e-9:
+            return None
+        cap = self._current_cap()
+        cur = max(-cap, min(cap, self.external_load_ma))
+        return None if cap > 0 and abs(cur) >= 0.98 * cap else cur
+
+    def _hold(self, dt: float, current_ma: float) -> None:
+        """``dt`` seconds holding still at ``current_ma``: the temperature relaxes exactly toward its equilibrium."""
+        ph = self.physics
+        self.vel_ticks_s, self.current_ma, self.saturated_s = 0.0, current_ma, 0.0
+        amps = current_ma / 1000.0
+        t_eq = ph.ambient_c + ph.heating_c_per_a2_s * amps * amps * ph.cooling_tau_s
+        self.temp_c = t_eq + (self.temp_c - t_eq) * math.exp(-dt / ph.cooling_tau_s)
+        self._check_protection()
 
     def _step(self, dt: float) -> None:
         ph = self.physics
