@@ -243,3 +243,4 @@ def test_train_mmap_on_a_folder_of_clips_says_mmap_needs_a_dataset_root(tmp_path
     assert main(["train", "--mmap", "--data", str(tmp_path / "corp"), "--out", str(tmp_path / "r"), *TINY]) == 2
     err = capsys.readouterr().err
     assert "--mmap needs a dataset root" in err and "train on it without --mmap" in err and "Traceback" not in err
+    assert "cached in" not in err  # QA: it first said the windows were being cached, then refused the folder

@@ -314,9 +314,7 @@ def run_cli(args: Any, cfg: Any, start: StartCheckpoints) -> int:
         from b2h_robot.train.mmap_data import Body2HandsMmap, DatasetMmap, mmap_trainer_class
 
         cache = Path(args.out) / "mmap_cache"
-        if main_rank:
-            print(f"--mmap: canonical 6D windows cached in {cache} (converted once)", file=sys.stderr)
-        elif distributed:
+        if distributed and not main_rank:
             dist.barrier()  # rank 0 builds the cache first
         datasets = detect_datasets(args.data)
         if datasets is not None and any(d.info.key != "body2hands" for d in datasets):
@@ -330,6 +328,8 @@ def run_cli(args: Any, cfg: Any, start: StartCheckpoints) -> int:
                                          arm_input=cfg.arm_input)
         if distributed and main_rank:
             dist.barrier()
+        if main_rank:  # said once the data is known to be a dataset root (a refused --data prints only its refusal)
+            print(f"--mmap: canonical 6D windows cached in {cache} (converted once)", file=sys.stderr)
         print(corpus.summary(), file=sys.stderr)
         trainer_cls = mmap_trainer_class(DistributedTrainer if distributed else Trainer)
         trainer = trainer_cls(cfg, corpus.split, args.out, corpus=corpus)
