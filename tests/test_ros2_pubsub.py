@@ -213,7 +213,8 @@ def test_source_maps_independent_publisher_through_arm_profile(domain):
     finally:
         source.close()
     assert counters == {"received": 7, "accepted": 3,
-                        "rejected": {"no_arm_joints": 1, "length_mismatch": 1, "non_finite": 1, "out_of_range": 1}}
+                        "rejected": {"no_arm_joints": 1, "length_mismatch": 1, "non_finite": 1, "out_of_range": 1},
+                        "ignored": {}}
     assert [f.t_s for f in frames[:2]] == [pytest.approx(100.25), pytest.approx(100.3)]
     np.testing.assert_allclose(frames[0].arms_aa, arm.to_canonical(full), atol=1e-12)
     np.testing.assert_allclose(frames[1].arms_aa, arm.to_canonical({**full, "LShoulderPitch": 1.1}), atol=1e-12)
