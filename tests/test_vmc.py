@@ -423,3 +423,28 @@ def test_layout_cache_replays_exactly_what_the_full_decoder_does():
     assert cached == full and c_counts == f_counts
     assert len(full) > 150 and sum(c_counts["rejected"].values()) > 20  # the mutations were seen and counted
     assert src.replays > 150  # and most datagrams took the cached layout
+
+
+def test_sender_that_stops_sending_time_is_followed(vmc):
+    """A sender with /VMC/Ext/T followed on the same port by one without it (another program, a changed setting):
+    after TIME_LOST_S of bones without T the receiver ticks at bundle ends again; it used to wait for a T forever,
+    emitting nothing and counting nothing (the node stalled with no reason anywhere)."""
+    import b2h_robot.sources.vmc as vmc_module
+
+    TIME_LOST_S = getattr(vmc_module, "TIME_LOST_S", 1.0)
+    src, tr = vmc
+    for k in range(10):
+        tr.send(bundle(pose_parts(HANG) + [time_msg(5.0 + k / 60)]))
+    assert len(poll_frames(src, 10)) == 10
+    frames = []
+    t_end = time.monotonic() + TIME_LOST_S + 0.8
+    while time.monotonic() < t_end:
+        tr.send(bundle(pose_parts(HANG)))  # the same bones, no T
+        time.sleep(1 / 60)
+        frames += src.poll()
+    frames += poll_frames(src, 0)
+    assert len(frames) >= 20, (len(frames), src.counters.as_dict())
+    assert all(f.t_s == f.t_arrival_s for f in frames)  # arrival-stamped, as for any sender without T
+    tr.send(bundle(pose_parts(HANG) + [time_msg(9.0)]))  # and back: T again is used at once
+    (f,) = poll_frames(src, 1)
+    assert f.t_s == pytest.approx(9.0)

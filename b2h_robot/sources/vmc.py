@@ -98,11 +98,17 @@ def _keep_message(raw: bytes) -> bool:
     return True
 
 
+#: the node's logger (b2h_robot.node.log formats its records: JSON lines or text on stderr)
+_log = logging.getLogger("b2h_robot.node.vmc")
 _isfinite = math.isfinite
 _BUNDLE_TAG = b"#bundle\x00"
 _I32 = struct.Struct(">i")
 _BONE_VALUES = struct.Struct(">7f")
 _TIME_VALUE = {"f": struct.Struct(">f"), "d": struct.Struct(">d")}
+#: a sender that sent /VMC/Ext/T and then sends bones without one for this long (arrival, s) no longer sends it: the
+#: receiver ticks at bundle ends again (another program took over the port, or the sender was reconfigured); a
+#: sender that splits a frame over several bundles sends its T within the same frame, well inside this
+TIME_LOST_S = 1.0
 #: consecutive learnt layouts that never matched the next datagram before learning stops (a sender whose
 #: structure changes every frame would otherwise pay for the learning on every datagram)
 _MAX_FUTILE_LAYOUTS = 16
@@ -264,6 +270,7 @@ class VmcSource(UdpSource):
         self._latest: dict[str, tuple[float, float, float, float]] = {}
         self._updated: set[str] = set()  # arm bones updated since the last emitted frame
         self._seen_time = False  # the sender sends /VMC/Ext/T: tick on it only
+        self._untimed_since: float | None = None  # arrival of the first bones since the last valid T
         self._plain_arrival: float | None = None  # arrival of the last plain (unbundled) bone message
         self._calib_requested = False
         self.calibration: VmcCalibration | None = None
@@ -314,7 +321,7 @@ class VmcSource(UdpSource):
             try:
                 calib.save(self.calibration_out)
             except OSError as e:  # the calibration is in use all the same; only the file is missing
-                logging.getLogger(__name__).error("vmc: calibration captured but not saved to %s: %s",
+                _log.error("vmc: calibration captured but not saved to %s: %s",
                                                   self.calibration_out, e)
         return calib
 
@@ -332,6 +339,8 @@ class VmcSource(UdpSource):
                 self._layout_hit = True
                 self._futile_layouts = 0
                 bundle_time = self._replay(layout, data, arrival)
+                if bundle_time is None and self._updated:
+                    self._check_time_lost(arrival)
                 if self._updated and (bundle_time is not None or not self._seen_time):
                     self._emit(arrival if bundle_time is None else bundle_time, arrival)
                 continue
@@ -344,6 +353,8 @@ class VmcSource(UdpSource):
                 self._message(packet, arrival, in_bundle=False)
             else:
                 bundle_time = self._bundle(packet, arrival)
+                if bundle_time is None and self._updated:
+                    self._check_time_lost(arrival)
                 if self._updated and (bundle_time is not None or not self._seen_time):
                     self._emit(arrival if bundle_time is None else bundle_time, arrival)
                 self._learn(data)
@@ -373,11 +384,28 @@ class VmcSource(UdpSource):
                 if not math.isfinite(v):
                     self.counters.reject("bad_time")
                     continue
-                self._seen_time = True
+                self._time_seen()
                 t = float(v)
             else:
                 self.counters.reject(kind)
         return t
+
+    def _check_time_lost(self, arrival: float) -> None:
+        """Bones arrived without a /VMC/Ext/T: after :data:`TIME_LOST_S` of that, the sender sends none (any more)."""
+        if not self._seen_time:
+            return
+        if self._untimed_since is None:
+            self._untimed_since = arrival
+        elif arrival - self._untimed_since > TIME_LOST_S:
+            self._seen_time = False
+            self._untimed_since = None
+            _log.warning("vmc: no /VMC/Ext/T for %.1f s while bones arrive: the sender no longer sends its time; "
+                         "frames now tick at the end of each bundle (or when a bone repeats), timestamped on arrival",
+                         TIME_LOST_S)  # fmt: skip
+
+    def _time_seen(self) -> None:
+        self._seen_time = True
+        self._untimed_since = None
 
     def _frame_complete(self) -> bool:
         seen = {b for b in ARM_BONES if b in self._latest}
@@ -404,7 +432,7 @@ class VmcSource(UdpSource):
             if msg.typetags not in ("f", "d") or not math.isfinite(msg.args[0]):
                 self.counters.reject("bad_time")
                 return None
-            self._seen_time = True
+            self._time_seen()
             t = float(msg.args[0])
             if not in_bundle and self._updated:
                 self._emit(t, arrival)
@@ -433,6 +461,8 @@ class VmcSource(UdpSource):
         if q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3] < 1e-12:  # |q| < 1e-6
             self.counters.reject("zero_quaternion")
             return
+        if not in_bundle and self._seen_time:
+            self._check_time_lost(arrival)
         if not in_bundle and not self._seen_time and name in self._updated:
             self._emit(arrival, arrival)  # a repeated bone starts a new frame
         self._latest[name] = q
