@@ -528,7 +528,7 @@ def _set_baud(args) -> int:
 
 
 def _emulate(args) -> int:
-    from b2h_robot.testing import EmulatedServo, Faults, VirtualBus, emulator_for_profile, make_emulator
+    from b2h_robot.testing import EmulatedServo, Faults, emulator_for_profile, make_emulator
 
     if args.seconds is not None and not args.seconds > 0:  # NaN fails too
         raise ValueError(f"--seconds must be > 0, got {args.seconds}")
@@ -549,6 +549,27 @@ def _emulate(args) -> int:
         fam = FAMILIES[protocol]
         code = {b: c for c, b in fam.baud_codes.items()}[baud]
         emu = make_emulator(protocol, [EmulatedServo(1, fam.example_model, baud_code=code)], faults)
+    # SIGTERM / SIGHUP (kill, a closed terminal, a test's terminate()) stop it like Ctrl-C: the pty's folder is
+    # removed and the counts printed; Python's default would die at once and leave /tmp/b2h-vbus-* behind.  SIGINT
+    # is set too: a shell started it in the background (``... &``) with SIGINT ignored, and "Ctrl-C to stop" would
+    # not stop it
+    import signal
+
+    def _stop(signum, _frame):
+        raise KeyboardInterrupt
+
+    handlers = {sig: _stop for sig in (signal.SIGTERM, signal.SIGHUP)} | {signal.SIGINT: signal.default_int_handler}
+    saved = {sig: signal.signal(sig, h) for sig, h in handlers.items()}  # restored after (main() called in-process)
+    try:
+        return _emulate_until_stopped(args, emu, baud)
+    finally:
+        for sig, h in saved.items():
+            signal.signal(sig, h)
+
+
+def _emulate_until_stopped(args, emu, baud: int) -> int:
+    from b2h_robot.testing import VirtualBus
+
     with VirtualBus(emu) as vb:
         ids = [s.id for s in emu.servos]
         print(vb.path, flush=True)

@@ -1,0 +1,42 @@
+"""QA of the ``hw`` bring-up workflow against the emulator over a real pty (the vendors' SDKs, no mocks)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("dynamixel_sdk", reason="dynamixel-sdk (the 'dynamixel' extra) is not installed")
+pytest.importorskip("scservo_sdk", reason="feetech-servo-sdk (the 'feetech' extra) is not installed")
+
+
+def _ignore_sigint() -> None:  # what a non-interactive shell does to a command started with '&'
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT])
+def test_emulate_stops_cleanly_on_kill_and_removes_its_pty_folder(sig):
+    """``kill PID`` (SIGTERM), a closed terminal (SIGHUP) and Ctrl-C (SIGINT, even when a shell started it in the
+    background with SIGINT ignored) stop ``hw emulate`` like Ctrl-C: status 0, the counts printed, its
+    /tmp/b2h-vbus-* folder removed.  Before, SIGTERM and SIGHUP killed it at once and left the folder behind, and
+    SIGINT did nothing to an emulator started with '&'."""
+    proc = subprocess.Popen([sys.executable, "-m", "b2h_robot", "hw", "emulate", "--hand", "amazinghand_right",
+                             "--seconds", "60"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_ignore_sigint)  # fmt: skip
+    try:
+        path = proc.stdout.readline().strip()
+        assert path.endswith("ttyB2H0"), path
+        assert os.path.lexists(path)
+        proc.send_signal(sig)
+        _out, err = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err
+    assert "instructions:" in err and "Traceback" not in err, err
+    assert not Path(path).parent.exists()
