@@ -168,6 +168,7 @@ def test_plain_messages_shuffled_with_time_ticks(vmc):
     for f in frames:
         assert np.allclose(directions(f.arms_aa)["left_fore"], [0, 0, 1], atol=1e-5)
     assert src.counters.rejected.get("unknown_address", 0) == 0  # /VMC/Ext/Root/Pos is known, not counted
+    assert src.counters.ignored.get("unknown_address", 0) == 0
 
 
 def test_shuffled_bundles_and_time_first(vmc):
@@ -216,7 +217,8 @@ def test_garbage_is_counted_and_never_stops_the_stream(vmc):
     assert rej["malformed"] >= 4
     assert rej["oversized"] == 1
     assert rej["zero_quaternion"] == 1 and rej["non_finite"] == 1
-    assert rej["bad_bone_args"] == 2 and rej["unknown_address"] == 1 and rej["bad_time"] == 1
+    assert rej["bad_bone_args"] == 2 and rej["bad_time"] == 1
+    assert "unknown_address" not in rej and src.counters.ignored["unknown_address"] == 1  # another program's OSC
     assert src.counters.accepted == 1
     assert np.all(np.isfinite(frames[0].arms_aa))
 
@@ -448,3 +450,18 @@ def test_sender_that_stops_sending_time_is_followed(vmc):
     tr.send(bundle(pose_parts(HANG) + [time_msg(9.0)]))  # and back: T again is used at once
     (f,) = poll_frames(src, 1)
     assert f.t_s == pytest.approx(9.0)
+
+
+def test_other_programs_messages_in_used_frames_are_ignored_not_rejected(vmc):
+    """A frame bundle that also carries another program's OSC (``/other/app``): every frame is used, so nothing is
+    ``rejected`` (the node's ``dropped``); the message is counted ``unknown_address`` under ``ignored``.  Both the
+    full decoder (first datagram) and the learnt layout (the rest) count it so; they used to count every used
+    frame as rejected."""
+    src, tr = vmc
+    for k in range(20):
+        tr.send(bundle(pose_parts(HANG) + [other_msg("/other/app", "hello", 1.5), time_msg(5.0 + k / 60)]))
+    frames = poll_frames(src, 20)
+    c = src.counters.as_dict()
+    assert len(frames) == 20 and c["accepted"] == 20, c
+    assert c["rejected"] == {}, c
+    assert c["ignored"] == {"unknown_address": 20}, c

@@ -15,8 +15,10 @@ in any order, and emits one canonical arm frame per sender frame:
   canonical local rotation of bone i is ``P_i (L_i R_i^-1) P_i^-1`` where ``L_i`` is its live local
   rotation, ``R_i`` its rest local rotation and ``P_i`` the rest global rotation of its parent.
   Without one, the avatar's bones are taken to be identity in the T-pose (VRM normalised bones);
-- robustness: oversized and malformed datagrams, unknown addresses, wrong argument types, non-finite
-  values and zero quaternions are dropped and counted by reason; the socket never blocks.
+- robustness: oversized and malformed datagrams, wrong argument types, non-finite values and zero
+  quaternions are dropped and counted by reason (``rejected``); messages of other OSC programs (addresses
+  outside ``/VMC/``) are counted ``unknown_address`` under ``ignored`` (they refuse no frame, so they are not
+  in the node's ``dropped``); the socket never blocks.
 
 URI: ``vmc://HOST:PORT?calibration=FILE&calibration_out=FILE&max_datagram_bytes=N`` (default
 127.0.0.1:39539).  ``calibration`` loads a calibration; ``calibration_out`` is where a calibration
@@ -170,7 +172,7 @@ class _BundleLayout:
             elif address == TIME_ADDRESS:
                 actions.append(("time", tags, first_arg) if tags in _TIME_VALUE else ("bad_time",))
             elif not address.startswith(_KNOWN_PREFIX):
-                actions.append(("unknown_address",))
+                actions.append(("ignored", "unknown_address"))
         return cls(data, variable, tuple(actions))
 _UNITY_TO_CANONICAL = np.array([1.0, -1.0, -1.0, 1.0])
 _IDENTITY_Q = np.array([0.0, 0.0, 0.0, 1.0])
@@ -386,6 +388,8 @@ class VmcSource(UdpSource):
                     continue
                 self._time_seen()
                 t = float(v)
+            elif kind == "ignored":
+                self.counters.ignore(act[1])
             else:
                 self.counters.reject(kind)
         return t
@@ -437,8 +441,8 @@ class VmcSource(UdpSource):
             if not in_bundle and self._updated:
                 self._emit(t, arrival)
             return t
-        if not addr.startswith(_KNOWN_PREFIX):
-            self.counters.reject("unknown_address")
+        if not addr.startswith(_KNOWN_PREFIX):  # another program's OSC: no part of a frame, so no frame refused
+            self.counters.ignore("unknown_address")
         return None
 
     def _bone(self, msg: OscMessage, arrival: float, in_bundle: bool) -> None:
