@@ -230,18 +230,21 @@ def test_calibrate_checks_its_output_before_it_touches_the_servos(tmp_path, caps
 
 
 def test_calibrate_prints_the_calibration_when_it_cannot_be_written_after_all(tmp_path, monkeypatch, capsys):
-    from pathlib import Path
-
     def full_disk(*_a, **_k):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(Path, "write_text", full_disk)
+    monkeypatch.setattr("os.fsync", full_disk)
+    earlier = tmp_path / "c.toml"
+    earlier.write_text("# an earlier calibration\n")
     with virtual_bus_for_profile("gripper_sts3215") as vb:
         assert main(["hw", "calibrate", "--port", vb.path, "--hand", "gripper_sts3215", "--yes", "--range-seconds",
-                     "0.1", "--out", str(tmp_path / "c.toml")]) == 1  # fmt: skip
+                     "0.1", "--out", str(earlier)]) == 1  # fmt: skip
     cap = capsys.readouterr()
     assert "id = 6" in cap.out and "zero_ticks = " in cap.out
     assert "No space left on device" in cap.err and "printed above" in cap.err
+    # the file that was there is untouched (not truncated, not half-written), and no temporary file is left
+    assert earlier.read_text() == "# an earlier calibration\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.toml"]
 
 
 def test_eof_at_a_confirmation_is_no_and_writes_nothing(tmp_path, monkeypatch, capsys):

@@ -40,3 +40,29 @@ def test_emulate_stops_cleanly_on_kill_and_removes_its_pty_folder(sig):
     assert proc.returncode == 0, err
     assert "instructions:" in err and "Traceback" not in err, err
     assert not Path(path).parent.exists()
+
+
+def test_calibrating_again_keeps_the_earlier_calibration_as_bak(tmp_path, capsys):
+    """A second ``hw calibrate`` (a retry, a slip of the hand, nobody moving the joints) replaced the first
+    calibration file without a word; the earlier one is now kept as FILE.bak and the line that says where the
+    new one went names it."""
+    from b2h_robot.cli.main import main
+    from b2h_robot.testing import virtual_bus_for_profile
+
+    out = tmp_path / "c.toml"
+    with virtual_bus_for_profile("amazinghand_right", position_ticks=500) as vb:
+        argv = ["hw", "calibrate", "--port", vb.path, "--hand", "amazinghand_right", "--yes", "--range-seconds",
+                "0.1", "--out", str(out)]  # fmt: skip
+        assert main(argv) == 0
+        first = out.read_text()
+        assert "zero_ticks = 500" in first
+        capsys.readouterr()
+        for s in vb.emulator.servos:
+            s.pos_ticks = 510.0  # the hand moved by hand (torque is off)
+        assert main(argv) == 0
+    said = capsys.readouterr().out
+    bak = tmp_path / "c.toml.bak"
+    assert bak.read_text() == first
+    assert "zero_ticks = 510" in out.read_text()
+    assert f"wrote {out} (the file that was there is kept as {bak})" in said
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.toml", "c.toml.bak"]

@@ -426,14 +426,38 @@ def _calibrate_into(args, made) -> int:
         lines += ["[[actuators]]", f"id = {sid}", f"zero_ticks = {z}", f"min_ticks = {a}", f"max_ticks = {b}", ""]
     text = "\n".join(lines)
     try:
-        out.write_text(text, encoding="utf-8")
+        kept = _write_keeping_previous(out, text)
     except OSError as e:  # checked before, but a disk can fill or a folder go: keep what was recorded
         print(text)
         print(f"b2h-robot hw: cannot write {out} ({e.strerror or e}); the calibration is printed above",
               file=sys.stderr)  # fmt: skip
         return 1
-    print(f"wrote {out}")
+    print(f"wrote {out}" + (f" (the file that was there is kept as {kept})" if kept else ""))
     return 0
+
+
+def _write_keeping_previous(out: Path, text: str) -> Path | None:
+    """Write ``text`` to ``out`` whole or not at all (through ``out``.tmp, renamed over it); a file already at
+    ``out`` (an earlier calibration, perhaps the good one) is moved to ``out``.bak first, which is returned.  On an
+    OSError nothing at ``out`` has changed and no .tmp is left."""
+    import os
+
+    out = Path(out)
+    tmp = out.with_name(out.name + ".tmp")
+    try:
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        kept = None
+        if out.exists():
+            kept = out.with_name(out.name + ".bak")
+            os.replace(out, kept)
+        os.replace(tmp, out)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return kept
 
 
 def _confirmed(args, question: str) -> bool:
