@@ -465,3 +465,43 @@ def test_other_programs_messages_in_used_frames_are_ignored_not_rejected(vmc):
     assert len(frames) == 20 and c["accepted"] == 20, c
     assert c["rejected"] == {}, c
     assert c["ignored"] == {"unknown_address": 20}, c
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ('["LeftUpperArm"]', r"not a calibration: the file holds an array, expected a JSON object"),
+        ('{"format": "b2h-vmc-calibration-v1", "bones": {}}', r"field 'bones' has no LeftUpperArm, RightUpperArm"),
+        ('{"format": "b2h-vmc-calibration-v1", "bones": {"LeftUpperArm": ["a", 0, 0, 1]}}',
+         r"field 'bones\.LeftUpperArm' must be a finite non-zero \[x, y, z, w\] of 4 numbers, got \['a', 0, 0, 1\]"),
+        ('{"format": "b2h-vmc-calibration-v1", "bones": {"LeftUpperArm": [[0], 0, 0, 1]}}',
+         r"field 'bones\.LeftUpperArm' must be .* got \[\[0\], 0, 0, 1\]"),
+        ('{"format": "b2h-vmc-calibration-v1", "bones": {"LeftUpperArm": [true, false, false, true]}}',
+         r"field 'bones\.LeftUpperArm' must be .* got \[True, False, False, True\]"),
+        ('{"format": "b2h-vmc-calibration-v1", "bones": {"LeftUpperArm": [1' + "0" * 400 + ', 0, 0, 1]}}',
+         r"field 'bones\.LeftUpperArm' must be .* got \[10000.*\.\.\.$"),
+    ],
+    ids=["array", "no-bones", "string", "nested", "booleans", "huge-int"],
+)
+def test_calibration_files_wrong_in_every_way_are_one_line_errors(tmp_path, text, expected):
+    """``b2h-robot run --source vmc://...?calibration=FILE`` refuses each with exit 2 and one line naming the file and
+    the field; before: numpy's own words with no file ('could not convert string to float'), an OverflowError,
+    booleans and an empty bone list taken as a calibration (the run went on with none)."""
+    import os
+    import subprocess
+    import sys
+
+    p = tmp_path / "c.json"
+    p.write_text(text)
+    with pytest.raises(ValueError, match=expected):
+        VmcCalibration.load(p)
+    proc = subprocess.run(
+        [sys.executable, "-m", "b2h_robot", "run", "--source", f"vmc://127.0.0.1:0?calibration={p}", "--duration", "1",
+         "--sink", f"record:{tmp_path / 'out.npz'}"],
+        capture_output=True, text=True, timeout=120, env={**os.environ, "B2H_TRACEBACK": ""},
+    )  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    first = proc.stderr.strip().splitlines()[0]
+    assert first.startswith(f"b2h-robot run: {p}: "), proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not (tmp_path / "out.npz").exists()

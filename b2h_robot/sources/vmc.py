@@ -184,6 +184,12 @@ def _unit(q: tuple[float, float, float, float]) -> np.ndarray:
     return arr / np.linalg.norm(arr)
 
 
+def _short(value: object, limit: int = 80) -> str:
+    """``repr(value)``, cut to ``limit`` characters (a calibration value may be a huge number or a long list)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def unity_to_canonical_quat(q_xyzw: np.ndarray) -> np.ndarray:
     """Unity (left-handed, +X right) quaternion(s) (x, y, z, w) -> canonical SMPL-X: (x, -y, -z, w)."""
     return np.asarray(q_xyzw, dtype=np.float64) * _UNITY_TO_CANONICAL
@@ -223,20 +229,35 @@ class VmcCalibration:
             raise ValueError(f"{path}: cannot read the calibration ({e.strerror or e})") from None
         except json.JSONDecodeError as e:
             raise ValueError(f"{path}: calibration is not valid JSON ({e})") from None
-        if not isinstance(raw, dict) or raw.get("format") != CALIBRATION_FORMAT:
-            got = raw.get("format") if isinstance(raw, dict) else type(raw).__name__
-            raise ValueError(f"{path}: field 'format' must be {CALIBRATION_FORMAT!r}, got {got!r}")
+        if not isinstance(raw, dict):
+            kind = {list: "an array", str: "a string", bool: "a boolean", type(None): "null"}.get(type(raw), "a number")
+            raise ValueError(f"{path}: not a calibration: the file holds {kind}, expected a JSON object with the "
+                             f"fields 'format' ({CALIBRATION_FORMAT!r}) and 'bones'")  # fmt: skip
+        if raw.get("format") != CALIBRATION_FORMAT:
+            raise ValueError(f"{path}: field 'format' must be {CALIBRATION_FORMAT!r}, got {raw.get('format')!r}")
         bones = raw.get("bones")
         if not isinstance(bones, dict):
-            raise ValueError(f"{path}: field 'bones' must be an object of bone name -> [x, y, z, w]")
+            raise ValueError(f"{path}: field 'bones' must be an object of bone name -> [x, y, z, w], got {bones!r}")
         rest = {}
         for name, q in bones.items():
             if name not in _WANTED:
                 raise ValueError(f"{path}: field 'bones.{name}' is not a calibrated bone; expected {CALIBRATION_BONES}")
-            arr = np.asarray(q, dtype=np.float64) if isinstance(q, list) else np.zeros(0)
-            if arr.shape != (4,) or not np.all(np.isfinite(arr)) or np.linalg.norm(arr) < 1e-6:
-                raise ValueError(f"{path}: field 'bones.{name}' must be a finite non-zero [x, y, z, w], got {q!r}")
+            arr = None
+            if isinstance(q, list) and len(q) == 4 and all(type(x) in (int, float) for x in q):
+                try:
+                    arr = np.array([float(x) for x in q], dtype=np.float64)
+                except OverflowError:  # an integer beyond any float
+                    arr = None
+            big = float(np.abs(arr).max()) if arr is not None and np.all(np.isfinite(arr)) else 0.0
+            if big == 0.0 or big * np.linalg.norm(arr / big) < 1e-6:  # scaled first: 1e300 has a norm too
+                raise ValueError(f"{path}: field 'bones.{name}' must be a finite non-zero [x, y, z, w] of 4 numbers, "
+                                 f"got {_short(q)}")  # fmt: skip
+            arr = arr / big
             rest[name] = arr / np.linalg.norm(arr)
+        missing = [b for b in ARM_BONES if b in REQUIRED_BONES and b not in rest]
+        if missing:  # a capture always holds them; without them the file would silently be no calibration
+            raise ValueError(f"{path}: field 'bones' has no {', '.join(missing)}: a calibration holds at least the "
+                             f"upper and lower arms ({', '.join(b for b in ARM_BONES if b in REQUIRED_BONES)})")
         return cls(rest)
 
     def transforms(self) -> tuple[np.ndarray, np.ndarray]:
