@@ -66,3 +66,19 @@ def test_calibrating_again_keeps_the_earlier_calibration_as_bak(tmp_path, capsys
     assert "zero_ticks = 510" in out.read_text()
     assert f"wrote {out} (the file that was there is kept as {bak})" in said
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.toml", "c.toml.bak"]
+
+
+def test_scan_ids_picks_the_servos_shown_on_dynamixel_too(capsys):
+    """``hw scan --protocol dynamixel --ids 0-3`` listed all 16 LEAP servos: --ids was silently ignored on
+    Dynamixel (broadcast ping).  Now only those IDs are shown, and the others are counted on stderr."""
+    from b2h_robot.cli.main import main
+    from b2h_robot.testing import virtual_bus_for_profile
+
+    with virtual_bus_for_profile("leap_right") as vb:
+        assert main(["hw", "scan", "--port", vb.path, "--protocol", "dynamixel", "--bauds", "4000000",
+                     "--ids", "0-3"]) == 0  # fmt: skip
+        cap = capsys.readouterr()
+        assert [ln.split()[1] for ln in cap.out.splitlines()[2:]] == ["0", "1", "2", "3"]
+        assert "4000000 baud: 4 servo(s) (and 12 outside --ids)" in cap.err
+        assert main(["hw", "scan", "--port", vb.path, "--protocol", "dynamixel", "--bauds", "4000000"]) == 0
+        assert len(capsys.readouterr().out.splitlines()[2:]) == 16  # without --ids: everyone

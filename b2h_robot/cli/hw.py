@@ -41,7 +41,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p = sub.add_parser("scan", help="find servos and their models across baud rates")
     common(p)
     p.add_argument("--bauds", help="comma-separated baud rates to try (default: the protocol's usual ones)")
-    p.add_argument("--ids", default="0-20", help="ID range to ping on Feetech buses, e.g. 0-20 (Dynamixel: broadcast)")
+    p.add_argument("--ids", help="IDs to look for, e.g. 0-20 or 1,3,7-9 (default: 0-20 on Feetech, pinged one by one; "
+                   "Dynamixel pings all IDs at once and shows only these)")
 
     p = sub.add_parser("ping", help="ping servos and check their model numbers")
     common(p)
@@ -213,7 +214,7 @@ def _scan(args) -> int:
     if args.baud is not None:
         _check_baud(args.baud, "--baud", protocol)
         bauds = [args.baud]
-    ids = _parse_ids(args.ids)
+    ids = _parse_ids(args.ids if args.ids is not None else "0-20")
     rows = []
     for baud in bauds:
         try:
@@ -222,8 +223,12 @@ def _scan(args) -> int:
             print(f"b2h-robot hw: {e}", file=sys.stderr)
             return 1
         try:
-            if FAMILIES[protocol].has_broadcast_ping:
+            others = 0
+            if FAMILIES[protocol].has_broadcast_ping:  # every servo answers; --ids, when given, picks those shown
                 found = {i: (m, fw) for i, (m, fw) in port.broadcast_ping().items()}
+                if args.ids is not None:
+                    others = len([i for i in found if i not in ids])
+                    found = {i: v for i, v in found.items() if i in ids}
             else:
                 found = {}
                 for sid in ids:
@@ -236,7 +241,8 @@ def _scan(args) -> int:
             number, fw = found[sid]
             fw_s = "-" if fw is None else str(fw)
             rows.append([str(baud), str(sid), _model_name(number, protocol), str(number), fw_s])
-        print(f"{baud:>9} baud: {len(found)} servo(s)", file=sys.stderr)
+        more = f" (and {others} outside --ids)" if others else ""
+        print(f"{baud:>9} baud: {len(found)} servo(s){more}", file=sys.stderr)
     if rows:
         print(_table(rows, ["baud", "id", "model", "model_number", "firmware"]))
     else:
