@@ -505,3 +505,91 @@ def test_calibration_files_wrong_in_every_way_are_one_line_errors(tmp_path, text
     assert first.startswith(f"b2h-robot run: {p}: "), proc.stderr
     assert "Traceback" not in proc.stderr
     assert not (tmp_path / "out.npz").exists()
+
+
+_CAPTURE_SCRIPT = """
+import resource, socket, sys, time
+from b2h_robot.sources.vmc import VmcSource
+sys.path.insert(0, {tests!r})
+from test_vmc import bundle, pose_parts, time_msg, HANG
+src = VmcSource(port=0, calibration_out={out!r})
+src.open()
+resource.setrlimit(resource.RLIMIT_FSIZE, ({limit}, {limit}))
+tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+src.request_calibration()
+for k in range(50):
+    tx.sendto(bundle(pose_parts(HANG) + [time_msg(1.0 + k / 60)]), src.address)
+    time.sleep(0.005)
+    if src.poll():
+        break
+print("captured" if src.calibration is not None else "none")
+"""
+
+
+def test_calibration_out_that_cannot_be_written_keeps_the_one_there(tmp_path):
+    """SIGUSR1 with ``calibration_out`` over an existing calibration, and the write fails (here a real file size limit,
+    as a full disk): the old file stays whole and loadable, no temporary is left, the calibration is used all the
+    same and the error says so.  Before: ``write_text`` truncated the old calibration to the limit (unloadable)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    out = tmp_path / "calib.json"
+    VmcCalibration({b: _q("X", 20) for b in ARM_BONES + ("Hips", "Spine", "Chest")}).save(out)
+    before = out.read_bytes()
+    assert len(before) > 300
+    script = _CAPTURE_SCRIPT.format(tests=str(Path(__file__).parent), out=str(out), limit=200)
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60,
+                          env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "captured"
+    assert out.read_bytes() == before, proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["calib.json"]
+    assert "not saved to" in proc.stderr and "File too large" in proc.stderr
+
+
+def test_sigusr1_capture_is_logged_as_a_node_event_naming_the_file(tmp_path):
+    """``kill -USR1`` a running ``b2h-robot run``: besides ``calibration_requested``, a line (JSON, as every other)
+    says the calibration was captured and where it went; before, a capture said nothing (and a failed save printed a
+    plain-text line into the JSON log)."""
+    import json
+    import signal
+    import subprocess
+    import sys
+
+    out = tmp_path / "c.json"
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "b2h_robot", "run", "--source", f"vmc://127.0.0.1:{port}?calibration_out={out}",
+         "--sink", f"record:{tmp_path / 'rec.npz'}", "--duration", "20", "--log-format", "json"],
+        stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        lines = []
+        for line in proc.stderr:
+            lines.append(line)
+            if '"node_open"' in line:
+                break
+        tr = Tracker(("127.0.0.1", port))
+        proc.send_signal(signal.SIGUSR1)
+        for k in range(60):
+            tr.send(bundle(pose_parts(HANG) + [time_msg(1.0 + k / 60)]))
+            time.sleep(1 / 60)
+        tr.close()
+        deadline = time.monotonic() + 10
+        while not out.exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        rest = proc.communicate(timeout=60)[1]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    events = [json.loads(x) for x in (lines + rest.splitlines()) if x.strip()]  # every line is a JSON object
+    assert proc.returncode == 0
+    assert VmcCalibration.load(out).rest_unity.keys() >= set(ARM_BONES)
+    captured = [e for e in events if "calibration captured" in e["event"]]
+    assert len(captured) == 1 and str(out) in captured[0]["event"], events

@@ -30,6 +30,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import os
 import struct
 from dataclasses import dataclass
 from pathlib import Path
@@ -209,9 +210,22 @@ class VmcCalibration:
         }
 
     def save(self, path: str | Path) -> Path:
+        """Write the calibration to ``path`` through a temporary file beside it, fsynced and renamed over it: a
+        write that fails (a full disk, a file size limit, the folder gone) leaves a calibration already there as it
+        was and no temporary behind."""
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(self.to_json(), indent=2) + "\n")
+        target = path.resolve() if path.is_symlink() else path  # through a link: the file it points at
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
+        try:
+            with tmp.open("w", encoding="utf-8") as f:
+                f.write(json.dumps(self.to_json(), indent=2) + "\n")
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, target)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
         return path
 
     @classmethod
@@ -340,12 +354,18 @@ class VmcSource(UdpSource):
             raise ValueError(f"cannot capture a VMC calibration: bones {missing} not received yet")
         calib = VmcCalibration(rest)
         self.set_calibration(calib)
-        if self.calibration_out is not None:
-            try:
-                calib.save(self.calibration_out)
-            except OSError as e:  # the calibration is in use all the same; only the file is missing
-                _log.error("vmc: calibration captured but not saved to %s: %s",
-                                                  self.calibration_out, e)
+        bones = ", ".join(sorted(rest))
+        if self.calibration_out is None:
+            _log.info("vmc: T-pose calibration captured (bones %s), in use; not saved (no calibration_out)", bones)
+            return calib
+        try:
+            calib.save(self.calibration_out)
+        except OSError as e:  # the calibration is in use all the same; only the file is missing
+            _log.error("vmc: T-pose calibration captured (bones %s) and in use, but not saved to %s: %s (a "
+                       "calibration already there is kept)", bones, self.calibration_out, e.strerror or e)  # fmt: skip
+        else:
+            _log.info("vmc: T-pose calibration captured (bones %s), in use and saved to %s", bones,
+                      self.calibration_out)  # fmt: skip
         return calib
 
     # -- decoding ----------------------------------------------------------------------------------
