@@ -82,3 +82,27 @@ def test_scan_ids_picks_the_servos_shown_on_dynamixel_too(capsys):
         assert "4000000 baud: 4 servo(s) (and 12 outside --ids)" in cap.err
         assert main(["hw", "scan", "--port", vb.path, "--protocol", "dynamixel", "--bauds", "4000000"]) == 0
         assert len(capsys.readouterr().out.splitlines()[2:]) == 16  # without --ids: everyone
+
+
+def test_calibrate_says_once_a_second_how_long_is_left_and_who_moved(tmp_path, capsys):
+    """The 10 s recording window of ``hw calibrate`` was silent: no sign it was running, nor whether the servos
+    being moved were seen.  Now a line a second on stderr says the time and how many servos have moved."""
+    import threading
+    import time
+
+    from b2h_robot.cli.main import main
+    from b2h_robot.testing import virtual_bus_for_profile
+
+    with virtual_bus_for_profile("amazinghand_right") as vb:
+        def move_one():  # a hand moves one finger's servo, torque off, half a second into the window
+            time.sleep(0.5)
+            vb.emulator.servo(3).pos_ticks += 40
+
+        t = threading.Thread(target=move_one)
+        t.start()
+        assert main(["hw", "calibrate", "--port", vb.path, "--hand", "amazinghand_right", "--yes",
+                     "--range-seconds", "2.5", "--out", str(tmp_path / "c.toml")]) == 0  # fmt: skip
+        t.join()
+    err = capsys.readouterr().err
+    assert "  1 of 2.5 s: 1 of 8 servos moved so far" in err, err
+    assert "  2 of 2.5 s: 1 of 8 servos moved so far" in err, err

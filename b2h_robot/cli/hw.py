@@ -398,7 +398,9 @@ def _calibrate_into(args, made) -> int:
         zero = [port.read(s, m, "present_position") for s, m in zip(ids, models, strict=True)]
         print(f"Now move every joint through its full range for {args.range_seconds:g} s.", file=sys.stderr)
         lo, hi = list(zero), list(zero)
-        t_end = time.monotonic() + args.range_seconds
+        t_start = time.monotonic()
+        t_end = t_start + args.range_seconds
+        next_note = t_start + 1.0  # once a second: how long is left and how many servos have moved (stderr)
         samples = 0
         while True:
             pos_reg = models[0].table["present_position"]
@@ -409,8 +411,14 @@ def _calibrate_into(args, made) -> int:
                     v = port.decode(models[k].table["present_position"], r.data)
                     lo[k], hi[k] = min(lo[k], v), max(hi[k], v)
             samples += 1
-            if time.monotonic() >= t_end:
+            now = time.monotonic()
+            if now >= t_end:
                 break
+            if now >= next_note:
+                moved = sum(a != b for a, b in zip(lo, hi, strict=True))
+                print(f"  {now - t_start:.0f} of {args.range_seconds:g} s: {moved} of {len(ids)} servos moved so far",
+                      file=sys.stderr, flush=True)  # fmt: skip
+                next_note += 1.0
             time.sleep(0.02)
     finally:
         port.close()
