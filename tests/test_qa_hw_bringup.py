@@ -106,3 +106,19 @@ def test_calibrate_says_once_a_second_how_long_is_left_and_who_moved(tmp_path, c
     err = capsys.readouterr().err
     assert "  1 of 2.5 s: 1 of 8 servos moved so far" in err, err
     assert "  2 of 2.5 s: 1 of 8 servos moved so far" in err, err
+
+
+def test_a_long_feetech_scan_says_what_it_is_doing(capsys):
+    """``hw scan --protocol feetech-scs --ids 0-252`` pings ID after ID: 18 s a baud at the default latency, with
+    nothing printed until the baud was done.  Now it says so when it starts and every 50 IDs."""
+    from b2h_robot.cli.main import main
+    from b2h_robot.testing import EmulatedServo, FeetechEmulator, VirtualBus
+
+    with VirtualBus(FeetechEmulator([EmulatedServo(3, "SCS0009"), EmulatedServo(70, "SCS0009")])) as vb:
+        assert main(["hw", "scan", "--port", vb.path, "--protocol", "feetech-scs", "--bauds", "1000000",
+                     "--ids", "0-120", "--latency-ms", "1"]) == 0  # fmt: skip
+    cap = capsys.readouterr()
+    assert [ln.split()[1] for ln in cap.out.splitlines()[2:]] == ["3", "70"]
+    lines = cap.err.splitlines()
+    assert lines[0] == "  1000000 baud: pinging 121 IDs one by one..."
+    assert "... 50 of 121 IDs, 1 servo(s) so far" in lines[1] and "... 100 of 121 IDs, 2 servo(s) so far" in lines[2]

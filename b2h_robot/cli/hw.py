@@ -231,7 +231,13 @@ def _scan(args) -> int:
                     found = {i: v for i, v in found.items() if i in ids}
             else:
                 found = {}
-                for sid in ids:
+                many = len(ids) > 30  # about 70 ms an absent ID at the default latency: say what is going on
+                if many:
+                    print(f"{baud:>9} baud: pinging {len(ids)} IDs one by one...", file=sys.stderr, flush=True)
+                for k, sid in enumerate(ids):
+                    if many and k and k % 50 == 0:
+                        print(f"{'':>9}       ... {k} of {len(ids)} IDs, {len(found)} servo(s) so far", file=sys.stderr,
+                              flush=True)  # fmt: skip
                     number = port.ping(sid)
                     if number is not None:
                         found[sid] = (number, None)
