@@ -282,3 +282,44 @@ def test_a_file_that_is_not_mcap_is_named_in_words(tmp_path):
         with pytest.raises(ClipFormatError) as e:
             read_motion(f)
         assert str(e.value).startswith(f"{f}: ") and words in str(e.value), str(e.value)
+
+
+def test_a_file_of_another_tool_names_its_topics_and_encodings(tmp_path, capsys):
+    """MCAP files written by other tools with the mcap library: JSON topics only, a JSON ``/tf``, a JSON topic named
+    like a recorder's joint states.  Each is refused naming what it holds; the JSON ones used to say 'not a readable
+    MCAP recording (TypeError: 'NoneType' object is not callable)' (no CDR decoder for them)."""
+    import json
+
+    from mcap.well_known import SchemaEncoding
+    from mcap.writer import Writer
+
+    def write(name: str, topics: list[str]) -> Path:
+        path = tmp_path / name
+        with path.open("wb") as f:
+            w = Writer(f)
+            w.start(profile="", library="another tool")
+            sid = w.register_schema("pkg/Thing", SchemaEncoding.JSONSchema, b'{"type": "object"}')
+            for topic in topics:
+                ch = w.register_channel(topic, "json", sid)
+                for k in range(3):
+                    w.add_message(ch, log_time=k * 10**8, publish_time=k * 10**8,
+                                  data=json.dumps({"k": k, "transforms": []}).encode())  # fmt: skip
+            w.finish()
+        return path
+
+    cases = {
+        write("camera.mcap", ["/imu", "/camera"]): "no /tf messages (input arms) in this MCAP file (its topics: "
+                                                   "/camera, /imu); not a b2h-robot recording",
+        write("tf.mcap", ["/tf"]): "topic /tf holds pkg/Thing messages encoded 'json'; a b2h-robot recording has "
+                                   "tf2_msgs/msg/TFMessage there, encoded 'cdr' (ROS 2)",
+        write("js.mcap", ["/b2h/leap/joint_states"]): "topic /b2h/leap/joint_states holds pkg/Thing messages encoded "
+                                                      "'json'; a b2h-robot recording has sensor_msgs/msg/JointState",
+    }
+    for path, words in cases.items():
+        with pytest.raises(ClipFormatError) as e:
+            read_motion(path)
+        assert str(e.value).startswith(f"{path}: ") and words in str(e.value), str(e.value)
+        assert main(["convert", str(path), "--out", str(tmp_path / "o.npz")]) == 1
+        err = capsys.readouterr().err
+        assert words in err and "Traceback" not in err and "NoneType" not in err
+        assert not (tmp_path / "o.npz").exists()

@@ -370,19 +370,30 @@ def _motion_clip(path: Path, messages: Any, fps: float | None, factory: Any, fou
     names: dict[str, list[str]] = {}
     decoders: dict[int, Any] = {}
 
-    def decoded(schema: Any, channel: Any, message: Any) -> Any:
+    topics: set[str] = set()
+
+    def decoded(schema: Any, channel: Any, message: Any, datatype: str) -> Any:
         dec = decoders.get(channel.id)
         if dec is None:
+            name = getattr(schema, "name", None)
+            same = isinstance(name, str) and name.replace("/msg/", "/") == datatype.replace("/msg/", "/")
+            if channel.message_encoding != MESSAGE_ENCODING or not same:  # another tool's topic of that name
+                what = f"{name} messages" if name else "messages without a schema"
+                raise ClipFormatError(
+                    f"{path}: topic {channel.topic} holds {what} encoded {channel.message_encoding!r}; a b2h-robot "
+                    f"recording has {datatype} there, encoded {MESSAGE_ENCODING!r} (ROS 2): not a b2h-robot recording"
+                )
             dec = decoders[channel.id] = factory.decoder_for(channel.message_encoding, schema)
         return dec(message.data)
 
     for schema, channel, message in messages:
+        topics.add(channel.topic)
         if channel.topic == TOPIC_TF:
             q = TF_ENCODER.rotations_of(message.data) if channel.message_encoding == MESSAGE_ENCODING else None
             if q is not None:
                 q, n_found = q[_POSE_ROWS], N_POSE_FRAMES
             else:
-                msg = decoded(schema, channel, message)
+                msg = decoded(schema, channel, message, TF_MESSAGE)
                 pairs = [
                     (tr.child_frame_id, np.array([tr.transform.rotation.x, tr.transform.rotation.y,
                                                   tr.transform.rotation.z, tr.transform.rotation.w]))
@@ -397,7 +408,7 @@ def _motion_clip(path: Path, messages: Any, fps: float | None, factory: Any, fou
             t_ns.append(message.log_time)
             rotations.append(q)
         elif channel.topic.startswith("/b2h/") and channel.topic.endswith("/joint_states"):
-            msg = decoded(schema, channel, message)
+            msg = decoded(schema, channel, message, JOINT_STATE)
             hand = channel.topic[len("/b2h/") : -len("/joint_states")]
             names.setdefault(hand, list(msg.name))
             robot.setdefault(hand, []).append((message.log_time, np.array(msg.position, dtype=np.float64)))
@@ -406,7 +417,9 @@ def _motion_clip(path: Path, messages: Any, fps: float | None, factory: Any, fou
         fps = found.get("fps", fps)
         cut = found.get("cut")
     if not t_ns:
-        raise ClipFormatError(f"{path}: no {TOPIC_TF} messages (input arms) in this MCAP file")
+        held = f"its topics: {', '.join(sorted(topics))}" if topics else "it holds no messages"
+        raise ClipFormatError(f"{path}: no {TOPIC_TF} messages (input arms) in this MCAP file ({held}); "
+                              f"not a b2h-robot recording")  # fmt: skip
     order = np.argsort(np.array(t_ns), kind="stable")
     t = (np.array(t_ns)[order] - min(t_ns)) / 1e9
     if fps is None:
