@@ -593,3 +593,23 @@ def test_sigusr1_capture_is_logged_as_a_node_event_naming_the_file(tmp_path):
     assert VmcCalibration.load(out).rest_unity.keys() >= set(ARM_BONES)
     captured = [e for e in events if "calibration captured" in e["event"]]
     assert len(captured) == 1 and str(out) in captured[0]["event"], events
+
+
+def test_an_output_over_the_loaded_calibration_is_refused_before_the_run(tmp_path):
+    """``calibration=c.json`` with ``--metrics-out c.json``: refused (exit 2) naming both, the calibration untouched;
+    before, the run went on and the metrics JSON replaced the calibration at exit (the source named no input)."""
+    import subprocess
+    import sys
+
+    cal = tmp_path / "c.json"
+    VmcCalibration({b: _q("X", 10) for b in ARM_BONES}).save(cal)
+    before = cal.read_bytes()
+    proc = subprocess.run(
+        [sys.executable, "-m", "b2h_robot", "run", "--source", f"vmc://127.0.0.1:0?calibration={cal}",
+         "--sink", f"record:{tmp_path / 'rec.npz'}", "--duration", "0.5", "--metrics-out", str(cal)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    assert "--metrics-out" in proc.stderr and "the calibration file of vmc://" in proc.stderr, proc.stderr
+    assert cal.read_bytes() == before
+    assert not (tmp_path / "rec.npz").exists()

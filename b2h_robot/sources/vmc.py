@@ -201,6 +201,7 @@ class VmcCalibration:
     """Rest-pose local rotations (Unity convention, x y z w) of the trunk and arm bones."""
 
     rest_unity: dict[str, np.ndarray]
+    source_path: Path | None = None  # the file it was loaded from (:meth:`load`)
 
     def to_json(self) -> dict:
         return {
@@ -272,7 +273,7 @@ class VmcCalibration:
         if missing:  # a capture always holds them; without them the file would silently be no calibration
             raise ValueError(f"{path}: field 'bones' has no {', '.join(missing)}: a calibration holds at least the "
                              f"upper and lower arms ({', '.join(b for b in ARM_BONES if b in REQUIRED_BONES)})")
-        return cls(rest)
+        return cls(rest, source_path=path)
 
     def transforms(self) -> tuple[np.ndarray, np.ndarray]:
         """``(P, R_inv)``, each (6, 4) canonical quaternions in ARM_BONES order."""
@@ -316,10 +317,17 @@ class VmcSource(UdpSource):
         self._R_inv = self._P.copy()
         if calibration is not None:
             self.set_calibration(calibration)
+        self._calibration_in = None if calibration is None else calibration.source_path
         self._out: list[ArmFrame] = []
         self._layout: _BundleLayout | None = None
         self._layout_hit = False
         self._futile_layouts = 0
+
+    def input_paths(self) -> list[tuple[str, Path]]:
+        """The calibration file read at start: no output of the run (``--metrics-out``, a recording,
+        ``calibration_out``) may write over it."""
+        path = self._calibration_in
+        return [] if path is None else [(f"the calibration file of {self.name} (option calibration)", path)]
 
     def output_paths(self) -> list[tuple[str, Path]]:
         out = self.calibration_out
