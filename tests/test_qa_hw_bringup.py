@@ -122,3 +122,21 @@ def test_a_long_feetech_scan_says_what_it_is_doing(capsys):
     lines = cap.err.splitlines()
     assert lines[0] == "  1000000 baud: pinging 121 IDs one by one..."
     assert "... 50 of 121 IDs, 1 servo(s) so far" in lines[1] and "... 100 of 121 IDs, 2 servo(s) so far" in lines[2]
+
+
+def test_a_wrong_baud_is_named_with_a_hint_to_scan(tmp_path, capsys):
+    """``hw calibrate --baud 1000000`` on a 4 Mbaud LEAP said only 'servo 0 does not answer'; ``hw status`` and
+    ``hw ping`` printed rows of NO REPLY and nothing else.  Each now names the baud it tried and points at scan."""
+    from b2h_robot.cli.main import main
+    from b2h_robot.testing import virtual_bus_for_profile
+
+    with virtual_bus_for_profile("leap_right") as vb:
+        for action, extra in [("calibrate", ["--yes", "--range-seconds", "0.1", "--out", str(tmp_path / "c.toml")]),
+                              ("status", []), ("ping", [])]:  # fmt: skip
+            assert main(["hw", action, "--port", vb.path, "--hand", "leap_right", "--baud", "1000000", *extra]) == 1
+            err = capsys.readouterr().err
+            assert "answer" in err and " at 1000000 baud (dynamixel)" in err and "hw scan" in err, (action, err)
+            assert "Traceback" not in err
+        assert main(["hw", "ping", "--port", vb.path, "--hand", "leap_right"]) == 0
+        assert "hw scan" not in capsys.readouterr().err
+    assert not (tmp_path / "c.toml").exists()

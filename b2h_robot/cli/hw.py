@@ -133,6 +133,10 @@ def _check_servo_id(sid: int, option: str) -> None:
         raise ValueError(f"{option} must be a servo ID in 0..{MAX_SERVO_ID}, got {sid}")
 
 
+_NONE_HINT = ("check power and cable, and the baud (--baud, else the profile's bus.baud): "
+              "'b2h-robot hw scan --port PORT --protocol P' finds servos at every usual baud")
+
+
 def _ask(prompt: str, yes_does: str = "confirm") -> str | None:
     """The user's answer to ``prompt``; None, said on stderr, when stdin is closed (EOF: a script, a pipe,
     ``</dev/null``), which the callers take as "no"."""
@@ -281,6 +285,8 @@ def _ping(args) -> int:
     finally:
         port.close()
     print(_table(rows, ["id", "model", "result"]))
+    if all(r[2] == "NO REPLY" for r in rows):
+        print(f"b2h-robot hw: no servo answers at {baud} baud ({protocol}); {_NONE_HINT}", file=sys.stderr)
     return 0 if ok else 1
 
 
@@ -348,6 +354,8 @@ def _status(args) -> int:
     for pl in outside:
         verdict = "the sink eases it in" if pl.outside_rad <= tol else "the sink refuses to turn torque on"
         print(f"{pl.describe()}: {verdict} (tolerance {np.degrees(tol):.1f} deg; docs/bringup.md)")
+    if all(t is None for t in ticks):
+        print(f"b2h-robot hw: no servo answers at {baud} baud ({protocol}); {_NONE_HINT}", file=sys.stderr)
     return 0 if all(t is not None for t in ticks) else 1
 
 
@@ -394,7 +402,8 @@ def _calibrate_into(args, made) -> int:
     try:
         for sid, m in zip(ids, models, strict=True):
             if port.ping(sid) is None:
-                print(f"b2h-robot hw: servo {sid} does not answer", file=sys.stderr)
+                print(f"b2h-robot hw: servo {sid} does not answer at {baud} baud ({protocol}); {_NONE_HINT}",
+                      file=sys.stderr)  # fmt: skip
                 return 1
             port.write(sid, m, "torque_enable", 0)
         print(f"Torque is off on {profile.name}. Put the hand in its zero pose (fingers straight, "
