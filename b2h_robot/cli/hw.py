@@ -625,10 +625,10 @@ def _emulate_until_stopped(args, emu, baud: int) -> int:
 
     with VirtualBus(emu) as vb:
         ids = [s.id for s in emu.servos]
-        print(vb.path, flush=True)
-        print(f"emulating {len(ids)} x {emu.servos[0].model.name} ({emu.protocol}) at {baud} baud, IDs {ids}; "
-              "Ctrl-C to stop", file=sys.stderr, flush=True)  # fmt: skip
-        try:
+        try:  # a signal right after the path is printed (a script that reads it and stops us) stops it cleanly too
+            print(vb.path, flush=True)
+            print(f"emulating {len(ids)} x {emu.servos[0].model.name} ({emu.protocol}) at {baud} baud, IDs {ids}; "
+                  "Ctrl-C to stop", file=sys.stderr, flush=True)  # fmt: skip
             t_end = None if args.seconds is None else time.monotonic() + args.seconds
             while t_end is None or time.monotonic() < t_end:
                 time.sleep(0.05)
