@@ -20,3 +20,28 @@ def gesture_clip(tmp_path) -> str:
     path = tmp_path / "clip.npz"
     save_clip(Clip(fps=30.0, arms=arms), path)
     return str(path)
+
+
+_REPO = __import__("pathlib").Path(__file__).resolve().parents[1]
+
+
+def _repo_files() -> set[str]:
+    """Every file under the repository (not under .git, the virtual environment or caches)."""
+    skip = {".git", ".venv", "__pycache__", ".pytest_cache", ".ruff_cache", "demo_out"}
+    out = set()
+    for p in _REPO.rglob("*"):
+        rel = p.relative_to(_REPO)
+        if not (set(rel.parts) & skip) and p.is_file():
+            out.add(rel.as_posix())
+    return out
+
+
+@pytest.fixture(scope="session", autouse=True)
+def no_test_writes_into_the_repository():
+    """A test that runs a command with its default outputs (``configs/default.toml`` records to
+    ``node_recording.npz`` in the current folder) must give its own paths under ``tmp_path``: at the end of the
+    session no new file may have appeared in the repository."""
+    before = _repo_files()
+    yield
+    new = sorted(_repo_files() - before)
+    assert not new, f"tests wrote into the repository: {new[:10]}"

@@ -613,3 +613,23 @@ def test_an_output_over_the_loaded_calibration_is_refused_before_the_run(tmp_pat
     assert "--metrics-out" in proc.stderr and "the calibration file of vmc://" in proc.stderr, proc.stderr
     assert cal.read_bytes() == before
     assert not (tmp_path / "rec.npz").exists()
+
+
+def test_calibration_out_may_be_the_loaded_calibration_but_no_other_output_may(tmp_path):
+    """Load the last calibration and replace it with a new capture: ``calibration=c.json&calibration_out=c.json`` is
+    one file read at start and written atomically on a capture, so it runs; ``--metrics-out c.json`` beside it is
+    still refused, as an output over another output."""
+    from b2h_robot.cli.main import main
+    from b2h_robot.sources.vmc import from_uri
+
+    cal = tmp_path / "c.json"
+    VmcCalibration({b: _q("X", 10) for b in ARM_BONES}).save(cal)
+    before = cal.read_bytes()
+    src = from_uri(f"vmc://127.0.0.1:0?calibration={cal}&calibration_out={tmp_path}/./c.json")
+    assert src.input_paths() == [] and [p for _, p in src.output_paths()] == [tmp_path / "." / "c.json"]
+    uri = f"vmc://127.0.0.1:0?calibration={cal}&calibration_out={cal}"
+    rec = ["--sink", f"record:{tmp_path / 'r.npz'}"]
+    assert main(["run", "--source", uri, *rec, "--duration", "0.3", "--log-level", "error"]) == 0
+    assert cal.read_bytes() == before  # nothing captured: the file as it was
+    assert main(["run", "--source", uri, *rec, "--duration", "0.3", "--metrics-out", str(cal)]) == 2
+    assert cal.read_bytes() == before

@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from b2h_robot.common.paths import check_output_path
+from b2h_robot.common.paths import check_output_path, same_file
 from b2h_robot.common.uri import parse_host_port, parse_uri
 from b2h_robot.skeleton.rotations import quat_conjugate, quat_multiply, unit_quat_to_aa, unit_quats_to_aa_floats
 from b2h_robot.sources.base import ArmFrame
@@ -324,10 +324,13 @@ class VmcSource(UdpSource):
         self._futile_layouts = 0
 
     def input_paths(self) -> list[tuple[str, Path]]:
-        """The calibration file read at start: no output of the run (``--metrics-out``, a recording,
-        ``calibration_out``) may write over it."""
+        """The calibration file read at start: no output of the run (``--metrics-out``, a recording) may write over
+        it.  ``calibration_out`` may be that same file (load the last calibration, replace it with a new capture: the
+        save is atomic); it is then listed once, as the output, which no other output may write over either."""
         path = self._calibration_in
-        return [] if path is None else [(f"the calibration file of {self.name} (option calibration)", path)]
+        if path is None or (self.calibration_out is not None and same_file(path, self.calibration_out)):
+            return []
+        return [(f"the calibration file of {self.name} (option calibration)", path)]
 
     def output_paths(self) -> list[tuple[str, Path]]:
         out = self.calibration_out
