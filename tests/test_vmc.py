@@ -633,3 +633,16 @@ def test_calibration_out_may_be_the_loaded_calibration_but_no_other_output_may(t
     assert cal.read_bytes() == before  # nothing captured: the file as it was
     assert main(["run", "--source", uri, *rec, "--duration", "0.3", "--metrics-out", str(cal)]) == 2
     assert cal.read_bytes() == before
+
+
+def test_a_sender_time_beyond_1e10_s_is_bad_time_as_udp_t_is(vmc):
+    """QA: ``/VMC/Ext/T 3e38`` was taken as a frame time (the UDP source refuses ``t`` beyond 1e10 s as ``bad_t``);
+    the node's clock mapping cannot keep such times.  In a bundle (the learnt-layout path too) and plain."""
+    src, tr = vmc
+    arms = [bone_msg(b, ID) for b in ARM_BONES]
+    for k in range(3):  # the same layout three times: learnt, then replayed
+        tr.send(bundle([*arms, time_msg(3e38 if k else 1.0)]))
+    tr.send(time_msg(-2e10))
+    frames = poll_frames(src, 1)
+    assert [f.t_s for f in frames] == [1.0]
+    assert src.counters.rejected["bad_time"] == 3

@@ -20,6 +20,11 @@ import numpy as np
 #: The largest joint angle or axis-angle component a source accepts, radians (about 160 turns).  Beyond it a
 #: value is a sender's bug, not a pose, and rotations of it lose their precision (rejected as ``out_of_range``).
 MAX_ABS_ANGLE_RAD = 1000.0
+#: The largest sender time a source accepts, in seconds either side of the sender clock's origin (about 317 years: a
+#: Unix time in seconds fits, with float64 steps of 2 us); beyond it the node's clock mapping loses the ticks (1e308
+#: took a recording's times to -39351 s).  UDP's ``t`` and VMC's ``/VMC/Ext/T`` beyond it are ``bad_t`` /
+#: ``bad_time``.
+MAX_ABS_T_S = 1e10
 
 
 def angle_reject_reason(x: object) -> str | None:

@@ -31,7 +31,7 @@ import numpy as np
 from b2h_robot.common.uri import parse_host_port, parse_uri
 from b2h_robot.skeleton.joints import N_ARM
 from b2h_robot.sources.arm_profile import ArmProfile, load_arm_profile
-from b2h_robot.sources.base import ArmFrame, angle_reject_reason
+from b2h_robot.sources.base import MAX_ABS_T_S, ArmFrame, angle_reject_reason
 from b2h_robot.sources.udp_socket import UdpSource
 
 __all__ = ["UdpJsonSource", "from_uri", "DEFAULT_HOST", "DEFAULT_PORT", "DEFAULT_MAX_DATAGRAM_BYTES"]
@@ -40,10 +40,6 @@ DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 9870
 DEFAULT_MAX_DATAGRAM_BYTES = 8192
 MAX_JOINTS_PER_MESSAGE = 256
-#: the largest sender time accepted, in seconds either side of the sender clock's origin (about 317 years: a Unix
-#: time in seconds fits, with float64 steps of 2 us); beyond it the node's clock mapping loses the ticks (1e308 took
-#: a recording's times to -39351 s)
-MAX_ABS_T_S = 1e10
 
 
 class _Reject(Exception):

@@ -40,7 +40,7 @@ import numpy as np
 from b2h_robot.common.paths import check_output_path, same_file
 from b2h_robot.common.uri import parse_host_port, parse_uri
 from b2h_robot.skeleton.rotations import quat_conjugate, quat_multiply, unit_quat_to_aa, unit_quats_to_aa_floats
-from b2h_robot.sources.base import ArmFrame
+from b2h_robot.sources.base import MAX_ABS_T_S, ArmFrame
 from b2h_robot.sources.osc import OscBundle, OscError, OscMessage, decode_packet, message_layout
 from b2h_robot.sources.udp_socket import DEFAULT_MAX_DATAGRAM_BYTES, UdpSource
 
@@ -435,7 +435,7 @@ class VmcSource(UdpSource):
                 self._bone_values(act[1], _BONE_VALUES.unpack_from(data, act[2]), arrival, True)
             elif kind == "time":
                 v = _TIME_VALUE[act[1]].unpack_from(data, act[2])[0]
-                if not math.isfinite(v):
+                if not math.isfinite(v) or abs(v) > MAX_ABS_T_S:
                     self.counters.reject("bad_time")
                     continue
                 self._time_seen()
@@ -485,7 +485,7 @@ class VmcSource(UdpSource):
             self._bone(msg, arrival, in_bundle)
             return None
         if addr == TIME_ADDRESS:
-            if msg.typetags not in ("f", "d") or not math.isfinite(msg.args[0]):
+            if msg.typetags not in ("f", "d") or not math.isfinite(msg.args[0]) or abs(msg.args[0]) > MAX_ABS_T_S:
                 self.counters.reject("bad_time")
                 return None
             self._time_seen()
