@@ -503,7 +503,69 @@ def _confirmed(args, question: str) -> bool:
     return False
 
 
+class _EepromLock:
+    """The EEPROM lock of one Feetech servo while ``set-id`` / ``set-baud`` has it open (Dynamixel has none).
+
+    Opened, it must be closed again on every path where the servo can still be reached: a servo left unlocked
+    keeps every later EEPROM write over a power cycle (a stray write from another tool, a bad packet).  When a
+    step fails, :meth:`close_somewhere` tries each (baud, ID) the servo may answer at now, in order."""
+
+    def __init__(self, args, protocol: str, model, number: int):
+        self.args, self.protocol, self.model, self.number = args, protocol, model, number
+        self.fam = FAMILIES[protocol]
+        self.open = False
+
+    def unlock(self, port, sid: int) -> None:
+        self.open = self.fam.lock_register is not None  # set first: a lost reply may still have opened it
+        self.fam.unlock_eeprom(port, sid, self.model)
+
+    def lock(self, port, sid: int) -> None:
+        self.fam.lock_eeprom(port, sid, self.model)
+        self.open = False
+
+    def close_somewhere(self, where: list[tuple[int, int, str]]) -> str:
+        """Close the lock at the first ``(baud, id, what)`` where the servo answers; what was done, for a message."""
+        from b2h_robot.bus.port import BusError
+
+        for baud, sid, what in where:
+            try:
+                port = _port(self.args, self.protocol, baud)
+            except BusError:
+                continue
+            try:
+                if port.ping(sid) == self.number:
+                    self.lock(port, sid)
+                    return f"servo {what}; its EEPROM lock ({self.fam.lock_register}) is closed again"
+            except BusError:
+                pass
+            finally:
+                port.close()
+        tried = " nor ".join(f"as ID {sid} at {baud} baud" for baud, sid, _what in where)
+        return (f"the servo answers neither {tried}: its EEPROM lock ({self.fam.lock_register}) may be open until "
+                "it is power-cycled (switch its power off and on before anything else writes to it)")
+
+
+def _with_lock_closed(lock: _EepromLock, where: list[tuple[int, int, str]], steps) -> int:
+    """``steps()``, closing ``lock`` again wherever the servo answers when it fails with the lock open (a BusError
+    then names what was done with the lock; on any other way out, KeyboardInterrupt included, it is said on
+    stderr)."""
+    from b2h_robot.bus.port import BusError
+
+    told = False
+    try:
+        return steps()
+    except BusError as e:
+        if not lock.open:
+            raise
+        told = True
+        raise BusError(f"{e}; {lock.close_somewhere(where)}") from None
+    finally:
+        if lock.open and not told:
+            print(f"b2h-robot hw: {lock.close_somewhere(where)}", file=sys.stderr)
+
+
 def _set_id(args) -> int:
+    from b2h_robot.bus.port import BusError
     from b2h_robot.bus.tables import model_by_number
 
     _check_servo_id(args.old_id, "--id")
@@ -527,21 +589,33 @@ def _set_id(args) -> int:
             return 1
         if not _confirmed(args, f"Change {model.name} ID {args.old_id} -> {args.new_id} on {args.port}?"):
             return 1
-        fam = FAMILIES[protocol]
-        port.write(args.old_id, model, "torque_enable", 0)
-        fam.unlock_eeprom(port, args.old_id, model)
-        port.write(args.old_id, model, "id", args.new_id)
-        fam.lock_eeprom(port, args.new_id, model)  # the servo answers at its new ID from now on
-        if port.ping(args.new_id) != number:
-            print(f"b2h-robot hw: the servo does not answer at ID {args.new_id} after the change", file=sys.stderr)
-            return 1
     finally:
         port.close()
+    lock = _EepromLock(args, protocol, model, number)
+    where = [(baud, args.new_id, f"{args.old_id} answers at its new ID {args.new_id}"),
+             (baud, args.old_id, f"{args.old_id} still answers at ID {args.old_id} (the change did not take)")]
+
+    def steps() -> int:
+        port = _port(args, protocol, baud)
+        try:
+            port.write(args.old_id, model, "torque_enable", 0)
+            lock.unlock(port, args.old_id)
+            port.write(args.old_id, model, "id", args.new_id)
+            if port.ping(args.new_id) != number:
+                raise BusError(f"{args.port}: servo {args.old_id} does not answer at ID {args.new_id} after the "
+                               "change")  # fmt: skip
+            lock.lock(port, args.new_id)  # the servo answers at its new ID from now on
+        finally:
+            port.close()
+        return 0
+
+    _with_lock_closed(lock, where, steps)
     print(f"ID {args.old_id} -> {args.new_id} done ({model.name})")
     return 0
 
 
 def _set_baud(args) -> int:
+    from b2h_robot.bus.port import BusError
     from b2h_robot.bus.tables import model_by_number
 
     _check_servo_id(args.sid, "--id")
@@ -562,20 +636,32 @@ def _set_baud(args) -> int:
             return 1
         if not _confirmed(args, f"Change {model.name} ID {args.sid} from {baud} to {args.new_baud} baud?"):
             return 1
-        port.write(args.sid, model, "torque_enable", 0)
-        fam.unlock_eeprom(port, args.sid, model)
-        port.write(args.sid, model, "baud_rate", codes[args.new_baud])  # the servo switches after its reply
     finally:
         port.close()
-    args.baud = args.new_baud
-    port = _port(args, protocol, args.new_baud)
-    try:
-        if port.ping(args.sid) != number:
-            print(f"b2h-robot hw: servo {args.sid} does not answer at {args.new_baud} baud", file=sys.stderr)
-            return 1
-        fam.lock_eeprom(port, args.sid, model)
-    finally:
-        port.close()
+    lock = _EepromLock(args, protocol, model, number)
+    # the servo switches after its reply to the write: the lock is closed at the new baud, else at the old one
+    where = [(args.new_baud, args.sid, f"{args.sid} answers at {args.new_baud} baud now"),
+             (baud, args.sid, f"{args.sid} still answers at {baud} baud (the change did not take)")]
+
+    def steps() -> int:
+        port = _port(args, protocol, baud)
+        try:
+            port.write(args.sid, model, "torque_enable", 0)
+            lock.unlock(port, args.sid)
+            port.write(args.sid, model, "baud_rate", codes[args.new_baud])  # the servo switches after its reply
+        finally:
+            port.close()
+        port = _port(args, protocol, args.new_baud)
+        try:
+            if port.ping(args.sid) != number:
+                raise BusError(f"{args.port}: servo {args.sid} does not answer at {args.new_baud} baud after the "
+                               "change")  # fmt: skip
+            lock.lock(port, args.sid)
+        finally:
+            port.close()
+        return 0
+
+    _with_lock_closed(lock, where, steps)
     print(f"servo {args.sid}: {baud} -> {args.new_baud} baud done ({model.name})")
     return 0
 

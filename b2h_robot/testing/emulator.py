@@ -15,6 +15,11 @@ Bring-up faults, besides the reply faults of :class:`Faults`:
   :meth:`BusEmulator.brownout` (voltage sags, the input voltage error latches, torque goes off),
   :meth:`BusEmulator.power_off` (silence) and :meth:`BusEmulator.power_on` (it boots again, torque off
   and RAM at defaults, possibly at another position: the finger fell or was moved meanwhile).
+
+A fault at an exact point of a conversation: :attr:`BusEmulator.on_instruction`, called with each
+instruction's name, ID and parameter bytes after it is received and before the servos act on it (on the
+emulator's thread), may set a reply fault (``faults.drop_next = 1``: the servo acts, its reply is lost),
+silence a servo or unplug the :class:`~b2h_robot.testing.VirtualBus`.  It adds and changes no bytes itself.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ import random
 import threading
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from b2h_robot.testing.servo import FAULT_BITS, EmulatedServo
@@ -90,6 +96,9 @@ class BusEmulator:
         self._buf = bytearray()
         self._t_last_byte = 0.0
         self._last_emit: tuple[int, int, EmulatedServo] | None = None  # (id(replies), index, servo)
+        #: called as ``on_instruction(name, servo_id, params)`` before the servos act on an instruction (a test's
+        #: fault at an exact point: see the module docstring); None: nothing
+        self.on_instruction: Callable[[str, int, bytes], None] | None = None
 
     # ------------------------------------------------------------------ user API
     def on_id(self, servo_id: int) -> list[EmulatedServo]:
@@ -227,6 +236,8 @@ class BusEmulator:
         st.log.append((time.monotonic(), name, pid, bytes(params)))
         if len(st.log) > self.log_limit:
             del st.log[: self.log_limit // 2]
+        if self.on_instruction is not None:
+            self.on_instruction(name, pid, bytes(params))
 
     def _listening(self, servo: EmulatedServo, line_baud: int | None) -> bool:
         if servo.silent or servo.booting_until > time.monotonic():

@@ -1,0 +1,78 @@
+"""QA3 of the ``hw`` bring-up tools against the emulator over a real pty (the vendors' SDKs, no mocks): the Feetech
+EEPROM lock after a failed set-baud / set-id, a port lost while calibrating, model numbers and --out at calibrate,
+--new-id against the profile's IDs."""
+
+from __future__ import annotations
+
+import pytest
+
+pytest.importorskip("dynamixel_sdk", reason="dynamixel-sdk (the 'dynamixel' extra) is not installed")
+pytest.importorskip("scservo_sdk", reason="feetech-servo-sdk (the 'feetech' extra) is not installed")
+
+from b2h_robot.bus.tables import model_by_name  # noqa: E402
+from b2h_robot.cli.main import main  # noqa: E402
+from b2h_robot.testing import EmulatedServo, FeetechEmulator, VirtualBus  # noqa: E402
+
+STS = model_by_name("STS3215").table
+
+
+def _on_write_to(emu, register: str, action) -> None:
+    """``action()`` once, just before the servo acts on the first write to ``register`` (on the emulator's thread)."""
+    address = STS[register].address
+    done = []
+
+    def hook(name, _sid, params):
+        if name == "write" and params and params[0] == address and not done:
+            done.append(1)
+            action()
+
+    emu.on_instruction = hook
+
+
+def _lost_reply(emu):
+    def action():
+        emu.faults.drop_next = 1  # the servo takes the write; its reply never comes
+
+    return action
+
+
+@pytest.mark.parametrize("command, register", [
+    (["set-baud", "--id", "1", "--new-baud", "500000"], "baud_rate"),
+    (["set-id", "--id", "1", "--new-id", "7"], "id"),
+])  # fmt: skip
+def test_a_failed_feetech_change_closes_the_eeprom_lock_where_the_servo_answers(command, register, capsys):
+    """The reply to the baud (ID) write is lost: the servo has switched, the tool gives up.  Before, the EEPROM
+    lock stayed open (lock = 0: every later EEPROM write kept over a power cycle); now it is closed at the baud / ID
+    the servo answers at, and the error says so."""
+    servo = EmulatedServo(1, "STS3215")
+    emu = FeetechEmulator([servo])
+    with VirtualBus(emu) as vb:
+        _on_write_to(emu, register, _lost_reply(emu))
+        rc = main(["hw", *command, "--port", vb.path, "--protocol", "feetech-sts", "--baud", "1000000", "--yes"])
+        vb.drain()
+        assert rc == 1
+        assert servo.get(register) == (1 if register == "baud_rate" else 7)  # it did switch (code 1: 500000)
+        assert servo.get("lock") == 1, "the EEPROM lock was left open"
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "EEPROM lock (lock) is closed again" in lines[0], err
+    now = "answers at 500000 baud now" if register == "baud_rate" else "answers at its new ID 7"
+    assert now in lines[0] and "Traceback" not in err
+
+
+def test_a_feetech_servo_out_of_reach_after_set_baud_is_said_to_be_unlocked_until_power_cycled(capsys):
+    """The bus goes (adapter pulled) right after the baud write: the lock cannot be closed anywhere, and the one-line
+    error now says it may be open until the servo is power-cycled (before: only 'port lost')."""
+    servo = EmulatedServo(1, "STS3215")
+    emu = FeetechEmulator([servo])
+    with VirtualBus(emu) as vb:
+        _on_write_to(emu, "baud_rate", vb.unplug)
+        rc = main(["hw", "set-baud", "--port", vb.path, "--protocol", "feetech-sts", "--baud", "1000000",
+                   "--id", "1", "--new-baud", "500000", "--yes"])  # fmt: skip
+        assert rc == 1
+        assert servo.get("lock") == 0  # open indeed, as the message says
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert "answers neither as ID 1 at 500000 baud nor as ID 1 at 1000000 baud" in lines[0]
+    assert "may be open until it is power-cycled" in lines[0]
