@@ -11,7 +11,7 @@ pytest.importorskip("scservo_sdk", reason="feetech-servo-sdk (the 'feetech' extr
 
 from b2h_robot.bus.tables import model_by_name  # noqa: E402
 from b2h_robot.cli.main import main  # noqa: E402
-from b2h_robot.testing import EmulatedServo, FeetechEmulator, VirtualBus  # noqa: E402
+from b2h_robot.testing import EmulatedServo, FeetechEmulator, VirtualBus, virtual_bus_for_profile  # noqa: E402
 
 STS = model_by_name("STS3215").table
 
@@ -76,3 +76,20 @@ def test_a_feetech_servo_out_of_reach_after_set_baud_is_said_to_be_unlocked_unti
     assert len(lines) == 1, err
     assert "answers neither as ID 1 at 500000 baud nor as ID 1 at 1000000 baud" in lines[0]
     assert "may be open until it is power-cycled" in lines[0]
+
+
+def test_set_id_with_a_hand_refuses_a_new_id_outside_the_profile(capsys):
+    """``hw set-id --hand amazinghand_right --new-id 20`` gave the servo an ID the node never drives (the profile has
+    1..8) without a word; now it is refused (exit 2) naming the profile's IDs, before the port is opened."""
+    with virtual_bus_for_profile("amazinghand_right") as vb:
+        vb.emulator.servos = [vb.emulator.servo(1)]  # one servo on the bus, as set-id wants
+        assert main(["hw", "set-id", "--port", vb.path, "--hand", "amazinghand_right", "--id", "1", "--new-id", "20",
+                     "--yes"]) == 2  # fmt: skip
+        assert vb.emulator.servo(1).id == 1 and sum(vb.emulator.stats.instructions.values()) == 0
+        err = capsys.readouterr().err
+        lines = [ln for ln in err.splitlines() if not ln.startswith("  (B2H_TRACEBACK")]
+        assert len(lines) == 1 and "--new-id 20 is not one of the servo IDs of --hand amazinghand_right " \
+            "([1, 2, 3, 4, 5, 6, 7, 8])" in err, err  # fmt: skip
+        assert main(["hw", "set-id", "--port", vb.path, "--hand", "amazinghand_right", "--id", "1", "--new-id", "2",
+                     "--yes"]) == 0  # an ID of the profile goes ahead
+        assert vb.emulator.servos[0].id == 2

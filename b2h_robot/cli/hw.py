@@ -574,6 +574,11 @@ def _set_id(args) -> int:
         raise ValueError(f"--new-id {args.new_id} is the servo's ID already (--id); nothing to change")
     profile = _profile(args)
     protocol, baud = _protocol_baud(args, profile)
+    if profile is not None:  # a servo at an ID outside the profile would never be driven by the node
+        ids = sorted(a.id for a in profile.actuators)
+        if args.new_id not in ids:
+            raise ValueError(f"--new-id {args.new_id} is not one of the servo IDs of --hand {args.hand} ({ids}); "
+                             "give one of them, or leave --hand out")  # fmt: skip
     port = _port(args, protocol, baud)
     try:
         number = port.ping(args.old_id)
