@@ -93,3 +93,21 @@ def test_set_id_with_a_hand_refuses_a_new_id_outside_the_profile(capsys):
         assert main(["hw", "set-id", "--port", vb.path, "--hand", "amazinghand_right", "--id", "1", "--new-id", "2",
                      "--yes"]) == 0  # an ID of the profile goes ahead
         assert vb.emulator.servos[0].id == 2
+
+
+def test_calibrate_refuses_servos_of_another_model_than_the_profile(tmp_path, capsys):
+    """``hw calibrate`` never compared the model numbers the servos report with the profile's models: an XM430 on
+    LEAP's ID 3 (or a whole other hand on the bus) was calibrated as an XC330.  Now it refuses before recording,
+    naming the servo, the model found and the profile's, and touches nothing (torque stays as it was)."""
+    out = tmp_path / "c.toml"
+    with virtual_bus_for_profile("leap_right", models={3: "XM430-W350-T"}) as vb:
+        for s in vb.emulator.servos:
+            s.set("torque_enable", 1)
+        assert main(["hw", "calibrate", "--port", vb.path, "--hand", "leap_right", "--yes", "--range-seconds", "0.1",
+                     "--out", str(out)]) == 1  # fmt: skip
+        assert all(s.torque_on for s in vb.emulator.servos)
+        assert vb.emulator.stats.count("write") == 0
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    assert "servo 3 reports model number 1020 (XM430-W350-T), but leap_right says XC330-M288-T (1240)" in err
+    assert not out.exists()

@@ -400,11 +400,21 @@ def _calibrate_into(args, made) -> int:
     models = [model_by_name(a.model) for a in profile.actuators]
     ids = [a.id for a in profile.actuators]
     try:
+        wrong = []  # every servo is pinged and its model checked before torque goes off on any
         for sid, m in zip(ids, models, strict=True):
-            if port.ping(sid) is None:
+            number = port.ping(sid)
+            if number is None:
                 print(f"b2h-robot hw: servo {sid} does not answer at {baud} baud ({protocol}); {_NONE_HINT}",
                       file=sys.stderr)  # fmt: skip
                 return 1
+            if number != m.number:
+                wrong.append(f"servo {sid} reports model number {number} ({_model_name(number, protocol)}), but "
+                             f"{profile.name} says {m.name} ({m.number})")  # fmt: skip
+        if wrong:
+            print(f"b2h-robot hw: refusing to calibrate: {'; '.join(wrong)}. Wrong --hand, or a servo of another model "
+                  f"on the bus: check with 'b2h-robot hw ping --port PORT --hand {profile.name}'", file=sys.stderr)
+            return 1
+        for sid, m in zip(ids, models, strict=True):
             port.write(sid, m, "torque_enable", 0)
         print(f"Torque is off on {profile.name}. Put the hand in its zero pose (fingers straight, "
               "see docs/bringup.md).", file=sys.stderr)  # fmt: skip
