@@ -111,3 +111,26 @@ def test_calibrate_refuses_servos_of_another_model_than_the_profile(tmp_path, ca
     assert err.count("\n") == 1, err
     assert "servo 3 reports model number 1020 (XM430-W350-T), but leap_right says XC330-M288-T (1240)" in err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("shipped, words", [
+    ("leap_left", "is the hand profile of another hand, 'leap_left' (hand.name = 'leap_left')"),
+    ("leap_right", "is a copy of leap_right's hand profile (hand.name = 'leap_right')"),
+])  # fmt: skip
+def test_calibrate_refuses_an_out_that_is_another_hand_profile(shipped, words, tmp_path, capsys):
+    """``hw calibrate --hand leap_right --out hw/leap_left.toml`` replaced LEAP left's profile with a calibration
+    (only the profile being calibrated was refused).  Any existing hand profile is now refused, naming it, before the
+    bus is touched; the file is left as it was."""
+    from b2h_robot.profiles import load_hand_profile
+
+    target = tmp_path / f"{shipped}.toml"  # a copy: on the old code the shipped one would be replaced
+    target.write_bytes(load_hand_profile(shipped).source_path.read_bytes())
+    before = target.read_bytes()
+    with virtual_bus_for_profile("leap_right") as vb:
+        assert main(["hw", "calibrate", "--port", vb.path, "--hand", "leap_right", "--yes", "--range-seconds", "0.1",
+                     "--out", str(target)]) == 2  # fmt: skip
+        assert sum(vb.emulator.stats.instructions.values()) == 0
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if not ln.startswith("  (B2H_TRACEBACK")]
+    assert len(lines) == 1 and f"--out: {target} {words}" in lines[0], err
+    assert target.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == [target.name]

@@ -371,9 +371,35 @@ def _calibration_out(args, profile, made) -> Path:
             from b2h_robot.common.paths import refuse_overwriting_inputs
 
             refuse_overwriting_inputs([("--out", args.out)], [(f"--hand {args.hand}'s profile", profile.source_path)])
+            _refuse_a_hand_profile(args.out, "--out", profile)
         return made.check_output_path(args.out, "--out")
-    return made.check_output_path(calibration_path(profile), f"the calibration file beside {profile.name}'s "
-                                                             "profile (give --out FILE)")  # fmt: skip
+    what = f"the calibration file beside {profile.name}'s profile (give --out FILE)"
+    _refuse_a_hand_profile(calibration_path(profile), what, profile)
+    return made.check_output_path(calibration_path(profile), what)
+
+
+def _refuse_a_hand_profile(path, what: str, profile) -> None:
+    """A ValueError naming ``path`` when it is an existing hand profile (a TOML file with a ``[hand]`` table naming
+    a hand: ``hw/leap_left.toml``, a copy of the profile being calibrated): the calibration would replace it, and the
+    hand would no longer load.  A file that is not TOML, or TOML without ``[hand] name``, is not one."""
+    import tomllib
+
+    p = Path(path)
+    try:
+        if not p.is_file():
+            return
+        with open(p, "rb") as f:
+            doc = tomllib.load(f)
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return  # not readable as TOML: not a profile (an earlier calibration is kept as .bak anyway)
+    hand = doc.get("hand")
+    name = hand.get("name") if isinstance(hand, dict) else None
+    if not isinstance(name, str):
+        return
+    whose = f"the hand profile of another hand, {name!r}" if name != profile.name else \
+        f"a copy of {profile.name}'s hand profile"  # fmt: skip
+    raise ValueError(f"{what}: {p} is {whose} (hand.name = {name!r}), not a calibration file; "
+                     "writing the calibration would replace it: give another path")
 
 
 def _calibrate(args) -> int:
