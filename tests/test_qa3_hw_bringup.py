@@ -4,6 +4,9 @@ EEPROM lock after a failed set-baud / set-id, a port lost while calibrating, mod
 
 from __future__ import annotations
 
+import threading
+import time
+
 import pytest
 
 pytest.importorskip("dynamixel_sdk", reason="dynamixel-sdk (the 'dynamixel' extra) is not installed")
@@ -134,3 +137,31 @@ def test_calibrate_refuses_an_out_that_is_another_hand_profile(shipped, words, t
     lines = [ln for ln in err.splitlines() if not ln.startswith("  (B2H_TRACEBACK")]
     assert len(lines) == 1 and f"--out: {target} {words}" in lines[0], err
     assert target.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == [target.name]
+
+
+def test_a_port_lost_while_calibrating_prints_what_was_recorded(tmp_path, capsys):
+    """The adapter pulled (or the emulator killed) during ``hw calibrate``'s recording threw away the zero pose and
+    the ranges: only 'port lost' was said.  Now they are printed (as when the file cannot be written) before the
+    one-line error, exit 1, and no file is written."""
+    out = tmp_path / "c.toml"
+    with virtual_bus_for_profile("amazinghand_right", position_ticks=500) as vb:
+        def move_then_pull():  # one finger is moved, then the adapter is pulled, half-way through the window
+            time.sleep(0.4)
+            vb.emulator.servo(3).pos_ticks = 560.0
+            time.sleep(0.4)
+            vb.unplug()
+
+        t = threading.Thread(target=move_then_pull)
+        t.start()
+        rc = main(["hw", "calibrate", "--port", vb.path, "--hand", "amazinghand_right", "--yes", "--range-seconds",
+                   "30", "--out", str(out)])  # fmt: skip
+        t.join()
+    assert rc == 1
+    cap = capsys.readouterr()
+    assert "port lost" in cap.err.splitlines()[-1] and "printed above" in cap.err.splitlines()[-1], cap.err
+    assert "of 30 s, the calibration was not written to" in cap.err.splitlines()[-1]
+    assert "Traceback" not in cap.err
+    assert cap.out.count("[[actuators]]") == 8 and "# INCOMPLETE: the bus was lost after" in cap.out
+    block = cap.out.split("id = 3\n")[1]
+    assert block.startswith("zero_ticks = 500\nmin_ticks = 500\nmax_ticks = 560\n"), cap.out
+    assert not out.exists()

@@ -416,6 +416,7 @@ def _calibrate(args) -> int:
 
 
 def _calibrate_into(args, made) -> int:
+    from b2h_robot.bus.port import BusError
     from b2h_robot.bus.tables import model_by_name
 
     _check_number(args.range_seconds, "--range-seconds", positive=True)
@@ -453,24 +454,28 @@ def _calibrate_into(args, made) -> int:
         t_end = t_start + args.range_seconds
         next_note = t_start + 1.0  # once a second: how long is left and how many servos have moved (stderr)
         samples = 0
-        while True:
-            pos_reg = models[0].table["present_position"]
-            replies = port.read_block(ids, pos_reg.address, pos_reg.size)
-            for k, sid in enumerate(ids):
-                r = replies[sid]
-                if r.data is not None:
-                    v = port.decode(models[k].table["present_position"], r.data)
-                    lo[k], hi[k] = min(lo[k], v), max(hi[k], v)
-            samples += 1
-            now = time.monotonic()
-            if now >= t_end:
-                break
-            if now >= next_note:
-                moved = sum(a != b for a, b in zip(lo, hi, strict=True))
-                print(f"  {now - t_start:.0f} of {args.range_seconds:g} s: {moved} of {len(ids)} servos moved so far",
-                      file=sys.stderr, flush=True)  # fmt: skip
-                next_note += 1.0
-            time.sleep(0.02)
+        lost = None  # the bus went during the recording: what was recorded is printed, not thrown away
+        try:
+            while True:
+                pos_reg = models[0].table["present_position"]
+                replies = port.read_block(ids, pos_reg.address, pos_reg.size)
+                for k, sid in enumerate(ids):
+                    r = replies[sid]
+                    if r.data is not None:
+                        v = port.decode(models[k].table["present_position"], r.data)
+                        lo[k], hi[k] = min(lo[k], v), max(hi[k], v)
+                samples += 1
+                now = time.monotonic()
+                if now >= t_end:
+                    break
+                if now >= next_note:
+                    moved = sum(a != b for a, b in zip(lo, hi, strict=True))
+                    print(f"  {now - t_start:.0f} of {args.range_seconds:g} s: {moved} of {len(ids)} servos moved "
+                          "so far", file=sys.stderr, flush=True)  # fmt: skip
+                    next_note += 1.0
+                time.sleep(0.02)
+        except BusError as e:
+            lost, t_lost = e, time.monotonic() - t_start
     finally:
         port.close()
     lines = [
@@ -481,6 +486,9 @@ def _calibrate_into(args, made) -> int:
         f'profile = "{profile.name}"',
         "",
     ]
+    if lost is not None:
+        lines.insert(3, f"# INCOMPLETE: the bus was lost after {t_lost:.1f} of {args.range_seconds:g} s: the ranges "
+                        "are those recorded until then.")  # fmt: skip
     still = [sid for sid, a, b in zip(ids, lo, hi, strict=True) if a == b]
     if still:  # their min/max_ticks are the zero pose's: no range was recorded for them
         note = (f"servo(s) {still} did not move during the {args.range_seconds:g} s of recording: their min_ticks = "
@@ -490,6 +498,12 @@ def _calibrate_into(args, made) -> int:
     for sid, z, a, b in zip(ids, zero, lo, hi, strict=True):
         lines += ["[[actuators]]", f"id = {sid}", f"zero_ticks = {z}", f"min_ticks = {a}", f"max_ticks = {b}", ""]
     text = "\n".join(lines)
+    if lost is not None:
+        print(text)
+        print(f"b2h-robot hw: {lost}; after {t_lost:.1f} of {args.range_seconds:g} s, the "
+              f"calibration was not written to {out}: the zero pose and the ranges recorded so far are printed above",
+              file=sys.stderr)  # fmt: skip
+        return 1
     try:
         kept = _write_keeping_previous(out, text)
     except OSError as e:  # checked before, but a disk can fill or a folder go: keep what was recorded
