@@ -25,13 +25,19 @@ def gesture_clip(tmp_path) -> str:
 _REPO = __import__("pathlib").Path(__file__).resolve().parents[1]
 
 
+#: what tools and the two README commands leave in the repository by design (all in .gitignore)
+_TOOL_OUTPUTS = {".git", ".venv", "__pycache__", ".pytest_cache", ".ruff_cache", ".hypothesis", "demo_out", "build",
+                 "dist", "runs", "MUJOCO_LOG.TXT"}  # fmt: skip
+
+
 def _repo_files() -> set[str]:
-    """Every file under the repository (not under .git, the virtual environment or caches)."""
-    skip = {".git", ".venv", "__pycache__", ".pytest_cache", ".ruff_cache", "demo_out"}
+    """Every file under the repository but the tools' own (:data:`_TOOL_OUTPUTS`, ``*.egg-info``)."""
     out = set()
     for p in _REPO.rglob("*"):
         rel = p.relative_to(_REPO)
-        if not (set(rel.parts) & skip) and p.is_file():
+        if set(rel.parts) & _TOOL_OUTPUTS or any(part.endswith(".egg-info") for part in rel.parts):
+            continue
+        if p.is_file():
             out.add(rel.as_posix())
     return out
 
