@@ -323,3 +323,28 @@ def test_a_file_of_another_tool_names_its_topics_and_encodings(tmp_path, capsys)
         err = capsys.readouterr().err
         assert words in err and "Traceback" not in err and "NoneType" not in err
         assert not (tmp_path / "o.npz").exists()
+
+
+def test_a_failing_last_metrics_message_still_finishes_the_recording(tmp_path):
+    """Review: if the node's metrics could not be turned into the closing diagnostics message, ``finish()`` was never
+    called and the file was left without its summary (unreadable without ``--partial``).  Now the recording is
+    finished and the error still raised (the node reports the sink's close as failed)."""
+    from b2h_robot.sinks.base import NodeFrame
+
+    sink = McapRecordSink(tmp_path / "m.mcap", fps=30.0)
+    broken = {"now": False}
+
+    def metrics() -> dict:
+        if broken["now"]:
+            raise RuntimeError("metrics gone")
+        return {"frames_out": 1}
+
+    sink.bind_node_metrics(metrics)
+    sink.open()
+    for k in range(20):
+        sink.write(NodeFrame(seq=k, t_s=k / 30.0, arms_aa=np.zeros((6, 3)), hands_aa=np.zeros((2, 16, 3)), robot={}))
+    broken["now"] = True
+    with pytest.raises(RuntimeError, match="metrics gone"):
+        sink.close()
+    clip = read_motion(tmp_path / "m.mcap")  # whole: no --partial needed
+    assert clip.n_frames == 20

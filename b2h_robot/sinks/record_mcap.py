@@ -165,13 +165,15 @@ class McapRecordSink(Sink):
         if self._writer is None:
             self._made.remove_if_empty()
             return
-        try:
-            if self._node_metrics is not None and self._n["frames"]:
+        try:  # the last metrics message is extra: if it fails, the recording is still finished (its summary and
+            if self._node_metrics is not None and self._n["frames"]:  # index written), then the error is raised
                 msg = cdr.diagnostic_array(self._last_t_ns, [self._metrics_status()])
                 self._put(bag.TOPIC_METRICS, bag.DIAGNOSTIC_ARRAY, msg, self._last_t_ns, self._n["frames"])
-            self._writer.finish()
         finally:
-            self._file.close()
+            try:
+                self._writer.finish()
+            finally:
+                self._file.close()
 
     def metrics(self) -> dict[str, Any]:
         out: dict[str, Any] = {**self._n, "robot_hands": sorted(self._hands_seen)}
