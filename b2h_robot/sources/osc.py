@@ -3,8 +3,10 @@
 Only decoding, only what arrives over UDP: a packet is either a message (``/address``, a type tag
 string ``,fff...`` and big-endian arguments, everything padded to 4 bytes) or a bundle
 (``#bundle\\0``, an 8-byte time tag, then elements each prefixed by a big-endian int32 size, nested
-bundles allowed).  Anything that does not parse exactly raises :class:`OscError` with the reason,
-so the caller can count and drop it; nothing here allocates more than the packet's own size.
+bundles allowed).  Anything that cannot be parsed (a size or string running past the end, a packet or bundle
+element whose size is not a multiple of 4, an unknown type tag, a string that is not UTF-8) raises :class:`OscError`
+with the reason, so the caller can count and drop it; nothing here allocates more than the packet's own size.  Not
+checked, as most OSC receivers do not: the values of padding bytes, and bytes after a message's last argument.
 """
 
 from __future__ import annotations
