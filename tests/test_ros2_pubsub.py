@@ -331,3 +331,35 @@ def test_go_rest_moves_to_rest_within_the_velocity_caps(domain):
     assert np.all(steps <= prof.velocity_cap_rad_s / 50.0 + 1e-9), steps.max(axis=0)
     stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in got]
     assert np.all(np.diff(stamps) > 0)  # node-clock stamps go on from the last frame's
+
+
+def test_source_refuses_a_huge_joint_state_without_decoding_it(domain):
+    """QA: a JointState of 100,000 joints was decoded in Python inside poll(), holding the node's loop for about
+    0.2 s (a 1,000,000-joint one for 2 s), and then counted as accepted.  A sample over MAX_SAMPLE_BYTES serialized
+    is now refused unread (``too_large``) and the good sample behind it still arrives."""
+    from b2h_robot.ros2.msgs import JointState, joint_state
+    from b2h_robot.ros2.node import Ros2Node
+    from b2h_robot.ros2.qos import PROFILES
+    from b2h_robot.sources.ros2 import from_uri as source_from_uri
+
+    source = source_from_uri(f"ros2:/arm_huge?arm=nao&domain={domain}&discovery=0")
+    source.open()
+    try:
+        with Ros2Node("huge_pub", domain_id=domain, discovery=False) as node:
+            pub = node.create_publisher("/arm_huge", JointState, PROFILES["default"])
+            assert pub.wait_for_match(1, 10.0) and source.subscription.wait_for_match(1, 10.0)
+            n = 100_000
+            assert pub.publish(joint_state([f"j{i}" for i in range(n)] + ["LShoulderPitch"], [0.0] * n + [0.5], 1.0))
+            assert pub.publish(joint_state(["LShoulderPitch"], [0.25], 2.0))
+            frames, worst = [], 0.0
+            deadline = time.monotonic() + 10.0
+            while source.counters.received < 2 and time.monotonic() < deadline:
+                t0 = time.perf_counter()
+                frames += source.poll()
+                worst = max(worst, time.perf_counter() - t0)
+                time.sleep(0.002)
+    finally:
+        source.close()
+    assert source.counters.as_dict() == {"received": 2, "accepted": 1, "rejected": {"too_large": 1}, "ignored": {}}
+    assert [f.t_s for f in frames] == [2.0]
+    assert worst < 0.1, f"poll() held the loop {worst:.3f} s"

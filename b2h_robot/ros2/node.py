@@ -30,6 +30,7 @@ from b2h_robot.ros2.msgs import DISCOVERY_TOPIC, discovery_types
 from b2h_robot.ros2.qos import DISCOVERY, QosProfile, dds_qos
 
 try:
+    from cyclonedds._clayer import ddspy_take
     from cyclonedds.core import (
         DDSException,
         Entity,
@@ -50,6 +51,10 @@ except ImportError as exc:  # pragma: no cover - depends on the installed extras
 
 #: Participant USER_DATA that rmw_cyclonedds_cpp sets (the security enclave of the context).
 PARTICIPANT_USER_DATA = b"enclave=/;"
+#: The largest serialized sample (bytes) a :class:`Subscription` decodes by default.  Decoding runs in Python, at
+#: about 2 us per JointState entry: a 1,000,000-joint message held the node's loop for 2 s.  64 KiB is some 2,000
+#: named joints (a humanoid publishes well under 100) and decodes in about 10 ms; larger samples are refused unread.
+MAX_SAMPLE_BYTES = 64 * 1024
 
 
 def _delete_entity(entity: Entity) -> None:
@@ -262,9 +267,16 @@ class Publisher(_Endpoint):
 class Subscription(_Endpoint):
     """A ROS 2 subscription: one DDS reader on ``rt/<topic>``; ``take()`` never blocks."""
 
-    def __init__(self, node: Ros2Node, reader: DataReader, topic: str, profile: QosProfile) -> None:
+    def __init__(
+        self, node: Ros2Node, reader: DataReader, topic: str, profile: QosProfile,
+        max_sample_bytes: int = MAX_SAMPLE_BYTES,
+    ) -> None:  # fmt: skip
         super().__init__(node, topic, profile)
         self.reader = reader
+        self.max_sample_bytes = max_sample_bytes
+        #: Samples taken but not returned since the last :meth:`pop_refused`, by reason: ``too_large`` (over
+        #: ``max_sample_bytes`` serialized, not decoded) and ``undecodable`` (the bytes do not decode as the type).
+        self.refused: dict[str, int] = {}
         self._waitset: WaitSet | None = None
         self._wakeup: _Wakeup | None = None
 
@@ -278,13 +290,35 @@ class Subscription(_Endpoint):
         """All samples received since the last call, oldest first (each has ``.sample_info``);
         the reader's history (the QoS depth) bounds how many wait between calls."""
         out: list[Any] = []
+        data_type = self.reader._topic.data_type
+        mask = SampleState.Any | ViewState.Any | InstanceState.Any
         while True:
-            got = self.reader.take(N=batch)
-            out.extend(s for s in got if s.sample_info.valid_data)
+            # DataReader.take, with the size checked before the (Python) decoding rather than after
+            got = ddspy_take(self.reader._ref, mask, batch)
+            if isinstance(got, int):
+                raise DDSException(got, f"Occurred while taking data in {self.reader!r}")
+            for data, info in got:
+                if not info.valid_data:
+                    continue
+                if len(data) > self.max_sample_bytes:
+                    self.refused["too_large"] = self.refused.get("too_large", 0) + 1
+                    continue
+                try:
+                    sample = data_type.deserialize(data)
+                except Exception:  # noqa: BLE001 - bytes from the network: any decoding failure refuses the sample
+                    self.refused["undecodable"] = self.refused.get("undecodable", 0) + 1
+                    continue
+                sample.sample_info = info
+                out.append(sample)
             if len(got) < batch:
                 if self._wakeup is not None:
                     self._wakeup.rearm()
                 return out
+
+    def pop_refused(self) -> dict[str, int]:
+        """The samples :meth:`take` refused since the last call, by reason (and reset the count)."""
+        out, self.refused = self.refused, {}
+        return out
 
     def wait_for_data(self, timeout_s: float) -> bool:
         """Block until a sample is available (for tools and benchmarks, not for the node loop)."""

@@ -15,7 +15,8 @@ time (``time.monotonic()``).
 Rejected samples, counted by reason: ``length_mismatch`` (``name`` and ``position`` differ in
 length), ``duplicate_name``, ``no_arm_joints`` (none of the profile's joints in the message, e.g.
 a wheel or gripper message on a shared ``/joint_states``), ``non_finite`` (NaN/inf in a joint the
-profile reads).
+profile reads), ``out_of_range``, ``too_large`` (over :data:`b2h_robot.ros2.node.MAX_SAMPLE_BYTES` serialized:
+refused before it is decoded, which would hold the loop) and ``undecodable``.
 """
 
 from __future__ import annotations
@@ -101,6 +102,9 @@ class Ros2Source(Ros2Endpoint, Source):
             if frame is not None:
                 self.counters.accepted += 1
                 frames.append(frame)
+        for reason, n in self._sub.pop_refused().items():  # too large to decode in a tick, or not decodable
+            self.counters.received += n
+            self.counters.rejected[reason] += n
         return frames
 
     def _to_frame(self, msg: Any, arrival: float) -> ArmFrame | None:
