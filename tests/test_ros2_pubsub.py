@@ -363,3 +363,35 @@ def test_source_refuses_a_huge_joint_state_without_decoding_it(domain):
     assert source.counters.as_dict() == {"received": 2, "accepted": 1, "rejected": {"too_large": 1}, "ignored": {}}
     assert [f.t_s for f in frames] == [2.0]
     assert worst < 0.1, f"poll() held the loop {worst:.3f} s"
+
+
+def test_source_refuses_a_stamp_with_nanosec_beyond_a_second(domain):
+    """QA: a header stamp with nanosec >= 1e9 (builtin_interfaces/Time forbids it) was accepted and read as
+    sec + 4.0 s, a frame from the future that made the node resync its clock.  It is now refused
+    (``invalid_stamp``) and leaves the joint state as it was."""
+    from b2h_robot.ros2.msgs import Header, JointState, Time
+    from b2h_robot.ros2.node import Ros2Node
+    from b2h_robot.ros2.qos import PROFILES
+    from b2h_robot.sources.ros2 import from_uri as source_from_uri
+
+    def msg(sec: int, nanosec: int, q: float) -> JointState:
+        return JointState(header=Header(stamp=Time(sec=sec, nanosec=nanosec), frame_id=""), name=["LShoulderPitch"],
+                          position=[q], velocity=[], effort=[])  # fmt: skip
+
+    source = source_from_uri(f"ros2:/arm_nsec?arm=nao&domain={domain}&discovery=0")
+    source.open()
+    try:
+        with Ros2Node("nsec_pub", domain_id=domain, discovery=False) as node:
+            pub = node.create_publisher("/arm_nsec", JointState, PROFILES["default"])
+            assert pub.wait_for_match(1, 10.0) and source.subscription.wait_for_match(1, 10.0)
+            for m in (msg(10, 0, 0.1), msg(10, 4_000_000_000, 0.9), msg(11, 999_999_999, 0.2)):
+                assert pub.publish(m)
+            frames = []
+            deadline = time.monotonic() + 10.0
+            while source.counters.received < 3 and time.monotonic() < deadline:
+                frames += source.poll()
+                time.sleep(0.002)
+    finally:
+        source.close()
+    assert source.counters.as_dict() == {"received": 3, "accepted": 2, "rejected": {"invalid_stamp": 1}, "ignored": {}}
+    assert [f.t_s for f in frames] == [10.0, pytest.approx(11.999999999)]

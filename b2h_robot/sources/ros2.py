@@ -16,7 +16,8 @@ Rejected samples, counted by reason: ``length_mismatch`` (``name`` and ``positio
 length), ``duplicate_name``, ``no_arm_joints`` (none of the profile's joints in the message, e.g.
 a wheel or gripper message on a shared ``/joint_states``), ``non_finite`` (NaN/inf in a joint the
 profile reads), ``out_of_range``, ``too_large`` (over :data:`b2h_robot.ros2.node.MAX_SAMPLE_BYTES` serialized:
-refused before it is decoded, which would hold the loop) and ``undecodable``.
+refused before it is decoded, which would hold the loop), ``undecodable`` and ``invalid_stamp`` (a header
+stamp with ``nanosec`` of 1e9 or more, which ROS forbids).
 """
 
 from __future__ import annotations
@@ -124,8 +125,11 @@ class Ros2Source(Ros2Endpoint, Source):
             if why is not None:
                 self.counters.reject(why)  # the joint state keeps its last good values
                 return None
-        self._state.update(update)
         stamp = msg.header.stamp
+        if stamp.nanosec >= 1_000_000_000:  # builtin_interfaces/Time: nanosec in [0, 1e9); a sender's bug
+            self.counters.reject("invalid_stamp")
+            return None
+        self._state.update(update)
         if self.stamp == "header" and (stamp.sec != 0 or stamp.nanosec != 0):
             t_s = stamp.sec + stamp.nanosec * 1e-9
         else:
