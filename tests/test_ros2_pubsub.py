@@ -395,3 +395,14 @@ def test_source_refuses_a_stamp_with_nanosec_beyond_a_second(domain):
         source.close()
     assert source.counters.as_dict() == {"received": 3, "accepted": 2, "rejected": {"invalid_stamp": 1}, "ignored": {}}
     assert [f.t_s for f in frames] == [10.0, pytest.approx(11.999999999)]
+
+
+@pytest.mark.parametrize("uri", ["ros2:/hand_cmd?hand=leap_right&human=/hand_cmd",
+                                 "ros2:hand_cmd?hand=leap_right&ns=/r2&human=/r2/hand_cmd"])
+def test_sink_refuses_a_human_topic_that_is_the_command_topic(uri):
+    """QA: ``human=`` naming the command topic was accepted, and the robot's controller on it got a 96-entry
+    human-hand JointState between every two hand commands.  It is refused, naming the parameter and the topic."""
+    from b2h_robot.common.uri import UriError
+
+    with pytest.raises(UriError, match=r"human=.* is the hand command topic /(r2/)?hand_cmd"):
+        sink_from_uri(uri)

@@ -74,6 +74,11 @@ class Ros2Sink(Ros2Endpoint, Sink):
         self._setup_endpoint(topic, domain_id=domain_id, qos=qos, node_name=node_name, namespace=namespace,
                              discovery=discovery, distro=distro)  # fmt: skip
         self.human_topic = names.resolve_topic(human_topic, self.namespace) if human_topic else None
+        if self.human_topic == self.topic:
+            raise ValueError(
+                f"human={human_topic!r} is the hand command topic {self.topic}: the 96 human-hand entries would reach "
+                "the robot's controller between its commands; give the human hands a topic of their own"
+            )
         self.stamp = self._check_stamp(stamp, STAMPS)
         self.frame_id = frame_id
         self._node = None
