@@ -406,3 +406,41 @@ def test_sink_refuses_a_human_topic_that_is_the_command_topic(uri):
 
     with pytest.raises(UriError, match=r"human=.* is the hand command topic /(r2/)?hand_cmd"):
         sink_from_uri(uri)
+
+
+def test_hand_command_stamps_are_the_times_the_safety_stage_capped_them_at(domain):
+    """QA: commands were stamped with the pose's NodeFrame.t_s, which follows the source's rate, not with the
+    command's own time; a run from a 50 Hz robot at 60 Hz showed steps of up to 1.76x the velocity cap per stamp
+    difference.  A command now carries its RobotCommand.t_s (the human hands keep the pose's time)."""
+    from b2h_robot.ros2.msgs import JointState
+    from b2h_robot.ros2.node import Ros2Node
+    from b2h_robot.ros2.qos import PROFILES
+
+    sink = sink_from_uri(f"ros2:/hand_stamp?hand=leap_right&domain={domain}&discovery=0&human=human_stamp")
+    sink.open()
+    try:
+        with Ros2Node("stamp_reader", domain_id=domain) as reader:
+            sub = reader.create_subscription("/hand_stamp", JointState, PROFILES["default"])
+            human = reader.create_subscription("/human_stamp", JointState, PROFILES["default"])
+            assert sub.wait_for_match(1, 10.0) and human.wait_for_match(1, 10.0)
+            assert sink.publisher.wait_for_match(1, 10.0)
+            prof = sink.profile
+            rng = np.random.default_rng(4)
+            for k in range(3):  # ticks 1/60 s apart, each a full cap step; the pose's time moved 5 ms a tick
+                q = prof.rest_rad + k * prof.velocity_cap_rad_s / 60.0
+                cmd = RobotCommand("leap_right", prof.joint_names, q, 1.0 + k / 60.0)
+                sink.write(_frame(k, 0.9 + 0.005 * k, cmd, rng))
+            got, got_h = [], []
+            deadline = time.monotonic() + 5.0
+            while (len(got) < 3 or len(got_h) < 3) and time.monotonic() < deadline:
+                got += sub.take()
+                got_h += human.take()
+                time.sleep(0.005)
+    finally:
+        sink.close()
+    stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in got]
+    assert stamps == pytest.approx([1.0 + k / 60.0 for k in range(3)], abs=1e-9)
+    q = np.array([m.position for m in got])
+    assert np.all(np.abs(np.diff(q, axis=0)) / np.diff(stamps)[:, None] <= prof.velocity_cap_rad_s * (1 + 1e-6))
+    assert [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in got_h] == pytest.approx(
+        [0.9 + 0.005 * k for k in range(3)], abs=1e-9)

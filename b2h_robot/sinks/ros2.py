@@ -6,8 +6,9 @@ URI: ``ros2:TOPIC?hand=PROFILE[&domain=N][&qos=default|sensor][&human=TOPIC2][&n
 
 Per frame the sink publishes one JointState on ``TOPIC`` (DDS topic ``rt/<topic>``) with the hand
 profile's joint names and ``NodeFrame.robot[hand].q_rad`` (rad, already through the safety stage),
-``velocity``/``effort`` empty, and a header stamp from the node clock (``stamp=node``: the frame's
-``t_s``, seconds since the node started) or from the wall clock at publish time (``stamp=wall``,
+``velocity``/``effort`` empty, and a header stamp from the node clock (``stamp=node``: the command's
+``t_s``, seconds since the node started, the time its safety stage capped it at; the human hands carry the
+pose's ``NodeFrame.t_s``) or from the wall clock at publish time (``stamp=wall``,
 seconds since the Unix epoch, as ROS time).  With ``human=TOPIC2`` it also publishes the predicted
 human hands on ``TOPIC2``: 96 entries named ``<side>_<joint>_<rx|ry|rz>`` (left then right, joints
 in ``HAND_JOINTS`` order, each the canonical axis-angle vector's components, rad).
@@ -123,7 +124,6 @@ class Ros2Sink(Ros2Endpoint, Sink):
             raise RuntimeError(f"{self.name}: write() before open()")
         from b2h_robot.ros2.msgs import joint_state
 
-        self._last_t_s = frame.t_s
         stamp_s = self._stamp_s(frame.t_s)
         cmd = frame.robot.get(self.hand)
         if cmd is None:
@@ -134,7 +134,10 @@ class Ros2Sink(Ros2Endpoint, Sink):
                     f"{self.name}: command joints {tuple(cmd.joint_names)} differ from profile "
                     f"{self.hand} joints {self.profile.joint_names}"
                 )
-            self._pub.publish(joint_state(self.profile.joint_names, cmd.q_rad, stamp_s, self.frame_id))
+            # The command's own time (the one its safety stage capped the step with), not the pose's frame.t_s,
+            # which follows the source's rate: stamped with that, a step within the caps read as up to 2x faster.
+            self._last_t_s = cmd.t_s
+            self._pub.publish(joint_state(self.profile.joint_names, cmd.q_rad, self._stamp_s(cmd.t_s), self.frame_id))
             self._q_last = np.array(cmd.q_rad, dtype=np.float64)
         if self._human_pub is not None:
             hands = np.asarray(frame.hands_aa, dtype=np.float64).reshape(-1)
