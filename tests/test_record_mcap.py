@@ -56,13 +56,19 @@ def test_rosbags_reads_every_topic_with_the_recorded_values(tmp_path, gesture_cl
                 js.append((t_ns, msg))
             elif conn.topic == "/b2h/metrics":
                 diag.append(msg)
-    # JointState: the profile's names, the commanded radians (as the ROS 2 sink publishes them), stamp = log time
-    for k, (t_ns, msg) in enumerate(js):
+    # JointState: the profile's names, the commanded radians (as the ROS 2 sink publishes them); the log time is the
+    # frame's (the pose's, the lookahead behind), the stamp the tick the safety stage capped the command at
+    stamps = []
+    for k, (_, msg) in enumerate(js):
         assert tuple(msg.name) == leap.joint_names
         np.testing.assert_allclose(msg.position, ref.extra["robot_leap_right"][k], atol=1e-12)
-        assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == t_ns
+        stamps.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
     dt = np.diff([t for t, _ in js]) / 1e9
     np.testing.assert_allclose(dt, 1 / 30, atol=1e-6)
+    dt_stamp = np.diff(stamps) / 1e9
+    np.testing.assert_allclose(dt_stamp, 1 / 30, atol=1e-6)
+    steps = np.abs(np.diff(ref.extra["robot_leap_right"], axis=0))
+    assert np.all(steps <= leap.velocity_cap_rad_s * dt_stamp[:, None] * (1 + 1e-6))  # within the caps by the stamps
     # TF: the frame tree (parents, children), the input arms and predicted hands as local rotations
     idx = {c: k for k, c in enumerate(FRAME_TREE.children)}
     for k, (_, msg) in enumerate(tf):
@@ -348,3 +354,31 @@ def test_a_failing_last_metrics_message_still_finishes_the_recording(tmp_path):
         sink.close()
     clip = read_motion(tmp_path / "m.mcap")  # whole: no --partial needed
     assert clip.n_frames == 20
+
+
+def test_joint_state_stamps_are_the_command_times_not_the_pose_times(tmp_path):
+    """QA (ROS 2 pass): the recorder stamped each hand command with its frame's pose time, which follows the
+    source's clock (a 50 Hz sender: 0.9, 0.905, 0.91 s), while the safety stage caps the step per node tick (60 Hz):
+    by those stamps the commands moved up to 1.76 times the caps.  The stamp is now the command's own time."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from b2h_robot.retarget.command import RobotCommand
+    from b2h_robot.sinks.base import NodeFrame
+
+    leap = load_hand_profile("leap_right")
+    sink = McapRecordSink(tmp_path / "s.mcap", hands=("leap_right",), fps=60.0)
+    sink.open()
+    for k in range(10):
+        cmd = RobotCommand("leap_right", leap.joint_names, leap.rest_rad.copy(), 1.0 + k / 60)
+        sink.write(NodeFrame(seq=k, t_s=0.9 + 0.005 * k, arms_aa=np.zeros((6, 3)), hands_aa=np.zeros((2, 16, 3)),
+                             robot={"leap_right": cmd}))  # fmt: skip
+    sink.close()
+    with open(tmp_path / "s.mcap", "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        topics = [joint_state_topic("leap_right")]
+        msgs = [(m.log_time, d) for _, _, m, d in reader.iter_decoded_messages(topics=topics)]
+    stamps = np.array([d.header.stamp.sec * 10**9 + d.header.stamp.nanosec for _, d in msgs], dtype=np.int64)
+    np.testing.assert_allclose(np.diff(stamps) / 1e9, 1 / 60, atol=2e-9)
+    np.testing.assert_allclose(np.diff([t for t, _ in msgs]) / 1e9, 0.005, atol=2e-9)  # log times: the frames'
+    assert read_motion(tmp_path / "s.mcap").extra["robot_leap_right"].shape == (10, leap.n_joints)  # still paired

@@ -5,7 +5,9 @@ they are written by the recorder (``record:PATH.mcap``, :mod:`b2h_robot.sinks.re
 extra ``mcap``, with the messages CDR-encoded by :mod:`.ros2_cdr`) and read back here (``replay:PATH.mcap``, with
 ``mcap-ros2-support``'s decoder).
 
-Topics (one message per node tick unless said otherwise; every stamp is the same instant):
+Topics (one message per node tick unless said otherwise; every message of a tick has the same log time, and every
+header stamp is it but a ``joint_states`` one, which is the node tick the safety stage capped that command at, as
+the ROS 2 sink stamps it):
 
 =====================================  ==============================  ===============================================
 topic                                  type                            content

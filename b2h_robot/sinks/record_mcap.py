@@ -136,7 +136,11 @@ class McapRecordSink(Sink):
         self._put(bag.TOPIC_TF, bag.TF_MESSAGE, bag.TF_ENCODER.encode(q, t_ns), t_ns, seq)
         for hand, cmd in frame.robot.items():
             self._hands_seen.add(hand)
-            js = cdr.joint_state(t_ns, cmd.joint_names, cmd.q_rad)
+            # the header stamp is the command's own time, the node tick the safety stage capped its step at (as
+            # the ROS 2 sink stamps it): position steps over stamp steps stay within the hand's velocity caps; the
+            # log time is the frame's, as every topic's, so that a reader pairs it with the frame's /tf
+            cmd_ns = self._t0_ns + int(round(float(cmd.t_s) * 1e9))
+            js = cdr.joint_state(cmd_ns, cmd.joint_names, cmd.q_rad)
             self._put(bag.joint_state_topic(hand), bag.JOINT_STATE, js, t_ns, seq)
         status = [
             {
