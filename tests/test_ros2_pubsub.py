@@ -444,3 +444,19 @@ def test_hand_command_stamps_are_the_times_the_safety_stage_capped_them_at(domai
     assert np.all(np.abs(np.diff(q, axis=0)) / np.diff(stamps)[:, None] <= prof.velocity_cap_rad_s * (1 + 1e-6))
     assert [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in got_h] == pytest.approx(
         [0.9 + 0.005 * k for k in range(3)], abs=1e-9)
+
+
+def test_two_distros_in_one_run_name_the_endpoint_and_its_option(domain):
+    """QA: a source with distro=humble and a sink with distro=jazzy were refused as 'ros_discovery_info already uses
+    16-byte GIDs in domain N; a second node asked for 24', naming neither URI nor distro=."""
+    from b2h_robot.sources.ros2 import from_uri as source_from_uri
+
+    sink = sink_from_uri(f"ros2:/h_d?hand=leap_right&domain={domain}&distro=jazzy")
+    source = source_from_uri(f"ros2:/js_d?arm=nao&domain={domain}&distro=humble")
+    sink.open()
+    try:
+        with pytest.raises(ValueError, match=r"ros2:/js_d: option distro='humble': ros_discovery_info .* same distro="):
+            source.open()
+    finally:
+        source.close()
+        sink.close()

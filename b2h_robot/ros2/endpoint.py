@@ -68,4 +68,11 @@ class Ros2Endpoint:
         """A :class:`b2h_robot.ros2.node.Ros2Node` with this endpoint's node settings."""
         from b2h_robot.ros2.node import Ros2Node
 
-        return Ros2Node(self.node_name, self.namespace, self.domain_id, discovery=self.discovery, distro=self.distro)
+        try:
+            return Ros2Node(self.node_name, self.namespace, self.domain_id, discovery=self.discovery,
+                            distro=self.distro)  # fmt: skip
+        except ValueError as e:  # one discovery layout per process and domain: name this endpoint and its option
+            if "ros_discovery_info" not in str(e):
+                raise
+            raise ValueError(f"{self.name}: option distro={self.distro!r}: {e}; give every ros2: source and sink of "
+                             "the run the same distro= (or none: ROS_DISTRO, else jazzy)") from None
