@@ -160,6 +160,16 @@ def out_folder_problem(out_arg: str) -> str | None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from b2h_robot.cli.synth import _sigterm_interrupts
+
+    # SIGTERM (``kill``, ``timeout``) stops the demo as Ctrl-C does, a KeyboardInterrupt: the node's shutdown closes
+    # the recordings (without it the process died with a recording.mcap cut in the middle of a record, unreadable,
+    # and no recording.npz)
+    with _sigterm_interrupts():
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     import json
     import os
     import time
