@@ -47,6 +47,9 @@ def run(args: argparse.Namespace) -> int:
     for flag, v in (("--start-s", args.start_s), ("--end-s", args.end_s)):
         if v is not None and not math.isfinite(v):
             raise ValueError(f"{flag} must be a number of seconds, got {v}")
+    if args.joint_map is not None and Path(args.clip).suffix.lower() != ".bvh":  # read_motion left it unused
+        raise ValueError(f"--joint-map {args.joint_map}: maps BVH joints, and {args.clip} is not a .bvh file (it "
+                         "holds canonical or recorded joints already); leave it out")  # fmt: skip
     check_named_path(args.out, "--out")
     if Path(args.out).suffix.lower() not in (".png", ".jpg", ".jpeg", ".svg", ".pdf"):
         raise ValueError(f"--out {args.out}: expected a picture file (.png, .jpg, .svg, .pdf)")
