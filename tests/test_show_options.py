@@ -25,3 +25,13 @@ def test_joint_map_on_a_clip_that_is_not_bvh_is_refused(tmp_path, capsys):
     line = _err_line(capsys)
     assert "--joint-map no_such_map" in line and ".bvh" in line
     assert not png.exists()
+
+
+def test_a_clip_with_no_frames_is_named_not_the_time_options(tmp_path, capsys):
+    clip = save_clip(Clip(fps=30.0, arms=np.zeros((0, 6, 3))), tmp_path / "empty.npz")
+    png = tmp_path / "e.png"
+    assert cli_main(["show", str(clip), "--out", str(png)]) == 2
+    line = _err_line(capsys)
+    assert "empty.npz" in line and "no frames" in line
+    assert "--start-s" not in line  # not given: the message blamed options the user never gave
+    assert not png.exists()

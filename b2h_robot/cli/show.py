@@ -61,13 +61,14 @@ def run(args: argparse.Namespace) -> int:
     warning = truncation_warning(args.clip, clip)
     if warning:
         print(warning, file=sys.stderr)
+    if clip.n_frames == 0:
+        raise ValueError(f"{args.clip}: the clip holds no frames (0 frames): nothing to draw")
     start = 0 if args.start_s is None else max(0, int(round(args.start_s * clip.fps)))
     stop = clip.n_frames if args.end_s is None else min(clip.n_frames, int(round(args.end_s * clip.fps)) + 1)
     if start >= stop:
         lo = "the start" if args.start_s is None else f"{args.start_s:g}"
         hi = "the end" if args.end_s is None else f"{args.end_s:g}"
-        what = "an empty clip (0 frames)" if clip.n_frames == 0 else f"the clip is {clip.duration_s:.2f} s"
-        raise ValueError(f"--start-s/--end-s: empty time range {lo}..{hi} s ({what})")
+        raise ValueError(f"--start-s/--end-s: empty time range {lo}..{hi} s (the clip is {clip.duration_s:.2f} s)")
     try:
         from b2h_robot.viz.stick import draw_clip, pick_frames
     except ImportError as e:  # pragma: no cover
