@@ -36,7 +36,10 @@ examples:
 
 
 def _positive_int(s: str) -> int:
-    v = int(s)
+    try:
+        v = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {s!r}") from None
     if v < 1:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {s}")
     return v
@@ -53,7 +56,10 @@ def _seed(s: str) -> int:
 
 
 def _positive_float(s: str) -> float:
-    v = float(s)
+    try:
+        v = float(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {s!r}") from None
     if not v > 0:
         raise argparse.ArgumentTypeError(f"expected a positive number, got {s}")
     return v
