@@ -77,8 +77,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--idle-arms",
         metavar="DIR",
-        help="optional: a folder of recorded idle-standing BVH files (e.g. ReActIdle) whose arm motion is "
-        "spliced into some rests (hands stay procedural); the default corpus reads no external data",
+        help="optional: a folder of recorded idle-standing arm motion (BVH files such as ReActIdle's, or canonical "
+        "clips .npz / recordings .mcap) whose arm motion is spliced into some rests (hands stay procedural); "
+        "the default corpus reads no external data",
     )
     p.add_argument(
         "--shape-strength", type=_strength_range, default=None, metavar="LO,HI",

@@ -126,7 +126,8 @@ FROZEN_STD_DEG = 1.0
 
 
 def load_idle_pool(path: str | Path, share: float = 0.5) -> IdlePool:
-    """Every BVH under ``path`` (ReActIdle layout, or any BVH with a built-in joint map) as an :class:`IdlePool`."""
+    """Every motion file under ``path`` (:func:`~b2h_robot.synth.stats.read_folder`: ReActIdle's BVH, a BVH with a
+    built-in joint map, a canonical clip or recording) as an :class:`IdlePool`; frozen takes are left out."""
     from b2h_robot.skeleton.rotations import rotation_angle
     from b2h_robot.synth.stats import read_folder, resample_aa
 
