@@ -439,3 +439,12 @@ def test_refuse_overwriting_inputs_sees_one_file_through_any_name(tmp_path, monk
     with pytest.raises(ValueError, match="--profile: m.json is also --metrics-out's file"):
         refuse_overwriting_inputs([("--metrics-out", "m.json"), ("--profile", "./m.json")])
     refuse_overwriting_inputs([("--out", "new.npz"), ("--metrics-out", "m.json")], [("the input", "in.npz")])
+
+
+@pytest.mark.parametrize("command", [["run", "--duration", "1"], ["info"], ["bench", "--runs", "500"],
+                                     ["eval", "--data", "x.npz"]])  # fmt: skip
+def test_an_empty_model_path_is_refused_by_name_not_taken_for_the_current_folder(command, capsys):
+    """QA: ``--model ''`` was read as the current folder ('generator model .: a folder, expected an ONNX model')."""
+    assert main([*command, "--model", ""]) == 2
+    err = capsys.readouterr().err
+    assert "model '': an empty path names no model" in err and "generator model ." not in err

@@ -37,7 +37,7 @@ measured with `b2h-robot eval --model` on the files kept with --variants-dir.
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--model", type=Path, default=None,
+    p.add_argument("--model", default=None,
                    help="ONNX generator file, or a shipped model: default, small (default: the shipped default)")
     p.add_argument("--runs", type=int, default=1000, help="timed runs per backend (>= 500 recommended)")
     p.add_argument("--warmup", type=int, default=50)

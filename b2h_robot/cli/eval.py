@@ -42,7 +42,7 @@ examples:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--model", type=Path, default=None,
+    p.add_argument("--model", default=None,
                    help="ONNX generator file, or a shipped model: default, small (default: the shipped default)")
     p.add_argument("--data", nargs="+", required=True, metavar="PATH", help="clips/folders/motion files to score")
     p.add_argument("--train-data", nargs="+", default=None, metavar="PATH",

@@ -53,9 +53,13 @@ def _shipped(file_name: str) -> Path:
 
 def model_path(spec: str | Path | None) -> Path:
     """The model file a user names: None -> the shipped default; the name of a shipped model
-    (``default``, ``small``: :data:`SHIPPED_MODELS`) -> its file, unless a file of that name exists; else the path."""
+    (``default``, ``small``: :data:`SHIPPED_MODELS`) -> its file, unless a file of that name exists; else the path.
+    An empty or blank name is a ValueError (``Path("")`` would be the current folder)."""
     if spec is None:
         return default_model_path()
+    if isinstance(spec, str) and not spec.strip():
+        raise ValueError(f"model {spec!r}: an empty path names no model; give an ONNX file or a shipped model "
+                         f"({', '.join(SHIPPED_MODELS)}), or leave the option out for the default")
     if str(spec) in SHIPPED_MODELS and not Path(spec).exists():
         return _shipped(SHIPPED_MODELS[str(spec)])
     return Path(spec)
