@@ -160,12 +160,12 @@ def out_folder_problem(out_arg: str) -> str | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from b2h_robot.cli.synth import _sigterm_interrupts
+    from b2h_robot.common.signals import signals_interrupt
 
     # SIGTERM (``kill``, ``timeout``) stops the demo as Ctrl-C does, a KeyboardInterrupt: the node's shutdown closes
     # the recordings (without it the process died with a recording.mcap cut in the middle of a record, unreadable,
     # and no recording.npz)
-    with _sigterm_interrupts():
+    with signals_interrupt():
         return _run(args)
 
 

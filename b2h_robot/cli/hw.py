@@ -749,16 +749,10 @@ def _emulate(args) -> int:
     # not stop it
     import signal
 
-    def _stop(signum, _frame):
-        raise KeyboardInterrupt
+    from b2h_robot.common.signals import signals_interrupt
 
-    handlers = {sig: _stop for sig in (signal.SIGTERM, signal.SIGHUP)} | {signal.SIGINT: signal.default_int_handler}
-    saved = {sig: signal.signal(sig, h) for sig, h in handlers.items()}  # restored after (main() called in-process)
-    try:
+    with signals_interrupt(signal.SIGTERM, signal.SIGHUP, signal.SIGINT):  # restored after (main() called in-process)
         return _emulate_until_stopped(args, emu, baud)
-    finally:
-        for sig, h in saved.items():
-            signal.signal(sig, h)
 
 
 def _emulate_until_stopped(args, emu, baud: int) -> int:

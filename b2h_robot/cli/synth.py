@@ -3,14 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
-import threading
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 
 from b2h_robot.common.paths import check_named_path, output_folder
+from b2h_robot.common.signals import signals_interrupt
 
 NAME = "synth"
 HELP = "generate the procedural gesture corpus (arms + hands, 30 fps clips) that trains the shipped model"
@@ -119,25 +116,6 @@ def _share(s: str) -> float:
 
 
 
-@contextmanager
-def _sigterm_interrupts() -> Iterator[None]:
-    """While the body runs, SIGTERM (``kill``, ``timeout``) stops it as Ctrl+C does: a KeyboardInterrupt, so that
-    the clip being written removes its temporary file (``formats.clip.save_clip``) and the folders left empty go
-    (``output_folder``); without it the process died with a ``clip_YYY.npz.tmp.npz`` beside the clips."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def interrupt(_signum, _frame):
-        raise KeyboardInterrupt
-
-    before = signal.signal(signal.SIGTERM, interrupt)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, before)
-
-
 def run(args: argparse.Namespace) -> int:
     from b2h_robot.synth import write_corpus
     from b2h_robot.synth.corpus import check_corpus_size, corpus_folder_problem, remove_previous_corpus
@@ -164,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
     extra = {} if args.shape_strength is None else {"shape_strength": args.shape_strength}
     if args.lax_share is not None:
         extra["lax_share"] = args.lax_share
-    with output_folder(args.out, "--out") as out, _sigterm_interrupts():
+    with output_folder(args.out, "--out") as out, signals_interrupt():  # SIGTERM: Ctrl-C's clean-up
         if remove_previous_corpus(out):  # a previous corpus's clips go first: none of them stays beside the new one
             print(f"synth: {out}: the previous corpus there is replaced", file=sys.stderr)
         summary = write_corpus(

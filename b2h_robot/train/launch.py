@@ -9,9 +9,9 @@ it made.  :func:`fit_and_report` trains and prints the summary, the same in both
 What a caller gets back: a wrong input raises ``ValueError`` or ``OSError`` (exit 2: the user's to fix), a failure
 while running raises :class:`~b2h_robot.train.trainer.TrainingFailed` (exit 1: a loss that diverged, a checkpoint
 that cannot be written), so that both entry points give one exit status for one cause.  SIGTERM (``kill``,
-``timeout``, a job scheduler) interrupts a run as Ctrl-C does (:func:`sigterm_interrupts`): a ``KeyboardInterrupt``,
-exit 130; before the caller's "interrupted" the run says which epoch ``OUT/last.pt`` holds and the command that
-continues it (:func:`interrupted_message`).
+``timeout``, a job scheduler) interrupts a run as Ctrl-C does (:func:`b2h_robot.common.signals.signals_interrupt`):
+a ``KeyboardInterrupt``, exit 130; before the caller's "interrupted" the run says which epoch ``OUT/last.pt``
+holds and the command that continues it (:func:`interrupted_message`).
 """
 
 from __future__ import annotations
@@ -20,15 +20,13 @@ import argparse
 import json
 import os
 import shlex
-import signal
 import sys
-import threading
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from b2h_robot.common.paths import CreatedFolders, unique_paths
+from b2h_robot.common.signals import signals_interrupt
 from b2h_robot.train import args as train_args
 from b2h_robot.train.run_checks import StartCheckpoints, check_checkpoints, check_options, prepare_outputs
 
@@ -43,7 +41,7 @@ def run_training(args: argparse.Namespace, launch: Launch) -> int:
     made = CreatedFolders()
     ok = False
     try:
-        with sigterm_interrupts():
+        with signals_interrupt():  # SIGTERM as Ctrl-C: a checkpoint being written removes its .tmp
             try:
                 prepare_outputs(args, made)
                 cfg = train_args.config_from_args(args)
@@ -57,26 +55,6 @@ def run_training(args: argparse.Namespace, launch: Launch) -> int:
     finally:
         if not ok:
             made.remove_if_empty()  # a failed run leaves no empty folder it made (its checkpoints stay)
-
-
-@contextmanager
-def sigterm_interrupts() -> Iterator[None]:
-    """While the body runs, SIGTERM (``kill``, ``timeout``, a scheduler ending a job) stops it as Ctrl-C does: a
-    KeyboardInterrupt, so that a checkpoint being written removes its ``.tmp`` (``Trainer.save``), ``OUT/last.pt``
-    stays the last whole epoch and the command exits 130.  The handler before is put back afterwards (also outside the
-    main thread, where no handler can be installed, nothing is changed)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def interrupt(_signum: int, _frame: object) -> None:
-        raise KeyboardInterrupt
-
-    before = signal.signal(signal.SIGTERM, interrupt)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, before)
 
 
 def _main_rank(args: argparse.Namespace) -> bool:
