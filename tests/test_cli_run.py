@@ -24,6 +24,20 @@ def _free_udp_port() -> int:
     return port
 
 
+def _run_process(args: list[str]) -> subprocess.Popen:
+    """``b2h-robot run ARGS --log-format json`` as a process, its log lines readable from ``stderr`` as they come."""
+    cmd = [sys.executable, "-m", "b2h_robot", "run", *args, "--log-format", "json"]
+    return subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+
+
+def _read_until(proc: subprocess.Popen, event: str) -> str:
+    """The process's log lines up to the first one of ``event`` (returned; "" when the log ended before it)."""
+    line = proc.stderr.readline()
+    while line and f'"{event}"' not in line:
+        line = proc.stderr.readline()
+    return line
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signal_during_run_leaves_a_complete_recording(tmp_path, sig):
     port = _free_udp_port()
@@ -150,21 +164,15 @@ def test_ctrl_c_again_after_the_clean_stop_keeps_exit_status_zero(tmp_path):
     130 after a clean stop.  Here SIGINT keeps arriving every few milliseconds until the process has gone."""
     port = _free_udp_port()
     rec = tmp_path / "rec.npz"
-    cmd = [sys.executable, "-m", "b2h_robot", "run", "--source", f"udp://127.0.0.1:{port}?profile=nao",
-           "--sink", f"record:{rec}?hands=leap_right", "--log-format", "json"]  # fmt: skip
-    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    proc = _run_process(["--source", f"udp://127.0.0.1:{port}?profile=nao", "--sink", f"record:{rec}?hands=leap_right"])
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
-        line = proc.stderr.readline()
-        while line and '"node_open"' not in line:
-            line = proc.stderr.readline()
+        assert _read_until(proc, "node_open")
         for k in range(30):
             tx.sendto(json.dumps({"t": k / 60, "joints": {"LShoulderPitch": 1.2}}).encode(), ("127.0.0.1", port))
             time.sleep(1 / 60)
         proc.send_signal(signal.SIGINT)
-        while line and '"node_stopped"' not in line:
-            line = proc.stderr.readline()
-        assert '"node_stopped"' in line
+        assert '"node_stopped"' in _read_until(proc, "node_stopped")
         t0 = time.monotonic()
         while proc.poll() is None and time.monotonic() - t0 < 20:
             proc.send_signal(signal.SIGINT)  # the impatient second (third, ...) Ctrl-C
@@ -184,14 +192,11 @@ def test_unknown_joint_names_in_used_frames_are_not_counted_as_dropped(tmp_path)
     dropped (``dropped`` = frames in + garbage) although each was used; now the name is counted as ignored."""
     port = _free_udp_port()
     metrics = tmp_path / "m.json"
-    cmd = [sys.executable, "-m", "b2h_robot", "run", "--source", f"udp://127.0.0.1:{port}?profile=nao",
-           "--sink", f"record:{tmp_path / 'r.npz'}", "--metrics-out", str(metrics), "--log-format", "json"]  # fmt: skip
-    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    proc = _run_process(["--source", f"udp://127.0.0.1:{port}?profile=nao", "--sink", f"record:{tmp_path / 'r.npz'}",
+                         "--metrics-out", str(metrics)])  # fmt: skip
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
-        line = proc.stderr.readline()
-        while line and '"node_open"' not in line:
-            line = proc.stderr.readline()
+        assert _read_until(proc, "node_open")
         for k in range(40):
             joints = {"LShoulderPitch": 1.2 + 0.01 * k, "Foo": 1.0}
             tx.sendto(json.dumps({"t": k / 60, "joints": joints}).encode(), ("127.0.0.1", port))
