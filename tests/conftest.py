@@ -22,6 +22,21 @@ def gesture_clip(tmp_path) -> str:
     return str(path)
 
 
+
+@pytest.fixture(scope="session")
+def tiny_run(tmp_path_factory):
+    """A tiny training run, made once per test session for the tests that need a real checkpoint (torch): its
+    ``best.pt`` and the clips it was trained on."""
+    pytest.importorskip("torch", reason="a training checkpoint needs the train extra (torch)")
+    from b2h_robot.cli.main import main
+
+    root = tmp_path_factory.mktemp("tiny_run")
+    corp, out = root / "corp", root / "r"
+    assert main(["synth", "--speakers", "3", "--minutes", "0.3", "--out", str(corp), "--quiet"]) == 0
+    assert main(["train", "--data", str(corp), "--out", str(out), "--epochs", "1", "--size", "16", "--threads", "1",
+                 "--batch-size", "4", "--max-steps-per-epoch", "2"]) == 0
+    return out / "best.pt", corp
+
 _REPO = __import__("pathlib").Path(__file__).resolve().parents[1]
 
 

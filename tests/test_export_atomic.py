@@ -16,7 +16,6 @@ import pytest
 pytest.importorskip("torch", reason="export needs the train extra (torch)")
 pytest.importorskip("onnx")
 
-from b2h_robot.cli.main import main  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL_MODEL = ROOT / "models" / "b2h_small.onnx"
@@ -50,25 +49,14 @@ print(json.dumps(got))
 """.replace("SIZE_LIMIT_BYTES", str(LIMIT))
 
 
-@pytest.fixture(scope="module")
-def run(tmp_path_factory):
-    """A tiny training run (its best.pt) and its clips."""
-    root = tmp_path_factory.mktemp("run")
-    corp, out = root / "corp", root / "r"
-    assert main(["synth", "--speakers", "3", "--minutes", "0.3", "--out", str(corp), "--quiet"]) == 0
-    assert main(["train", "--data", str(corp), "--out", str(out), "--epochs", "1", "--size", "16", "--threads", "1",
-                 "--batch-size", "4", "--max-steps-per-epoch", "2"]) == 0
-    return out / "best.pt", corp
-
-
 def _listing(folder: Path) -> dict[str, bytes]:
     return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
 
 
-def test_a_failed_write_leaves_the_existing_model_and_no_temporary(run, tmp_path):
+def test_a_failed_write_leaves_the_existing_model_and_no_temporary(tiny_run, tmp_path):
     from b2h_robot.train.export import export_checkpoint, fp16_weights_copy
 
-    ckpt, corp = run
+    ckpt, corp = tiny_run
     d = tmp_path / "models"
     d.mkdir()
     export_checkpoint(ckpt, d / "src.onnx")  # the full-window model the copies are made from
@@ -91,11 +79,11 @@ def test_a_failed_write_leaves_the_existing_model_and_no_temporary(run, tmp_path
                                     "the existing file is unchanged"), (name, got[name])
 
 
-def test_the_command_line_says_it_in_one_line_and_keeps_the_model(run, tmp_path):
+def test_the_command_line_says_it_in_one_line_and_keeps_the_model(tiny_run, tmp_path):
     """``b2h-robot export CKPT --out EXISTING.onnx`` cut short by the limit: exit 2, one line, the old model kept."""
     import resource
 
-    ckpt, _ = run
+    ckpt, _ = tiny_run
     model = tmp_path / "m.onnx"
     shutil.copy(SMALL_MODEL, model)
     before = _listing(tmp_path)

@@ -14,16 +14,6 @@ torch = pytest.importorskip("torch", reason="a training checkpoint needs the tra
 from b2h_robot.cli.main import main  # noqa: E402
 
 
-@pytest.fixture(scope="module")
-def run(tmp_path_factory):
-    root = tmp_path_factory.mktemp("run")
-    corp, out = root / "corp", root / "r"
-    assert main(["synth", "--speakers", "3", "--minutes", "0.3", "--out", str(corp), "--quiet"]) == 0
-    assert main(["train", "--data", str(corp), "--out", str(out), "--epochs", "1", "--size", "16", "--threads", "1",
-                 "--batch-size", "4", "--max-steps-per-epoch", "2"]) == 0
-    return out / "best.pt", corp
-
-
 def _refused(capsys, argv: list[str]) -> str:
     capsys.readouterr()
     rc = main(argv)
@@ -43,8 +33,8 @@ def _commands(ckpt, corp, rec):
     }
 
 
-def test_a_training_checkpoint_as_model_names_the_export_command(run, tmp_path, capsys):
-    ckpt, corp = run
+def test_a_training_checkpoint_as_model_names_the_export_command(tiny_run, tmp_path, capsys):
+    ckpt, corp = tiny_run
     export = f"b2h-robot export {ckpt} --out {ckpt.with_suffix('.onnx')}"
     for cmd, argv in _commands(ckpt, corp, tmp_path / "rec.npz").items():
         line = _refused(capsys, argv)
@@ -58,8 +48,8 @@ def test_a_training_checkpoint_as_model_names_the_export_command(run, tmp_path, 
     assert main(["eval", "--model", str(ckpt.with_suffix(".onnx")), "--data", str(corp), "--lookahead", "off"]) == 0
 
 
-def test_a_checkpoint_named_onnx_gets_another_output_name(run, tmp_path, capsys):
-    ckpt, _ = run
+def test_a_checkpoint_named_onnx_gets_another_output_name(tiny_run, tmp_path, capsys):
+    ckpt, _ = tiny_run
     renamed = tmp_path / "model.onnx"
     renamed.write_bytes(ckpt.read_bytes())
     line = _refused(capsys, ["bench", "--model", str(renamed)])
