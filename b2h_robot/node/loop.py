@@ -315,11 +315,7 @@ class Node:
         """The files the run reads and writes, ``(what, path)`` pairs: its source's (a replayed clip, an arm
         profile; a VMC calibration to write) and each sink's outputs (a recording, a video, a frames folder)."""
         inputs, outputs = self.driver.file_paths()
-        for s in self.sinks:
-            paths = getattr(s, "output_paths", None)
-            if callable(paths):
-                outputs = outputs + paths()
-        return inputs, outputs
+        return inputs, outputs + [p for s in self.sinks for p in s.output_paths()]
 
     # -- control (thread- and signal-safe) ---------------------------------------------------------
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -59,6 +60,10 @@ class Sink(ABC):
 
     def close(self) -> None:  # noqa: B027 - optional hook
         """Release resources (torque off, close files). Must be safe to call twice."""
+
+    def output_paths(self) -> list[tuple[str, Path]]:
+        """The files this sink writes, ``(what, path)``: a run refuses them over its inputs and each other."""
+        return []
 
     def metrics(self) -> dict[str, Any]:
         """Counters and figures for ``--metrics-out``."""
