@@ -20,6 +20,7 @@ from typing import Any
 
 import b2h_robot
 import b2h_robot.cli as _cli_pkg
+from b2h_robot.common.signals import ignore_signals_while_exiting
 
 _SKIP = {"main"}
 
@@ -78,17 +79,6 @@ def build_parser() -> argparse.ArgumentParser:
         mod.add_arguments(p)
         p.set_defaults(_run=mod.run)
     return parser
-
-
-def ignore_signals_while_exiting() -> None:
-    """Once the command has finished (a node stopped cleanly, its recordings written), a Ctrl-C or SIGTERM must not
-    turn the exit status into 130 / 143: while the interpreter shuts down (tens of milliseconds with MuJoCo and
-    onnxruntime loaded) Python has put the default action back on the signals it handled, so a second Ctrl-C shortly
-    after the first killed the process after its clean stop.  Ignored signals stay ignored through that shutdown."""
-    import signal
-
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, signal.SIG_IGN)
 
 
 def main(argv: list[str] | None = None) -> int:

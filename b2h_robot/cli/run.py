@@ -156,8 +156,8 @@ def run(args: argparse.Namespace) -> int:
         node.stop()
 
     from b2h_robot.bus.port import BusError
-    from b2h_robot.cli.main import ignore_signals_while_exiting
     from b2h_robot.common.paths import CreatedFolders
+    from b2h_robot.common.signals import ignore_signals_while_exiting
 
     made = CreatedFolders()  # the folders --metrics-out and --profile made: removed again while empty if the run fails
     with made.removed_on_failure():
