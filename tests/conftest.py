@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -37,7 +40,7 @@ def tiny_run(tmp_path_factory):
                  "--batch-size", "4", "--max-steps-per-epoch", "2"]) == 0
     return out / "best.pt", corp
 
-_REPO = __import__("pathlib").Path(__file__).resolve().parents[1]
+_REPO = Path(__file__).resolve().parents[1]
 
 
 #: what tools and the two README commands leave in the repository by design (all in .gitignore)
@@ -48,12 +51,10 @@ _TOOL_OUTPUTS = {".git", ".venv", "__pycache__", ".pytest_cache", ".ruff_cache",
 def _repo_files() -> set[str]:
     """Every file under the repository but the tools' own (:data:`_TOOL_OUTPUTS`, ``*.egg-info``)."""
     out = set()
-    for p in _REPO.rglob("*"):
-        rel = p.relative_to(_REPO)
-        if set(rel.parts) & _TOOL_OUTPUTS or any(part.endswith(".egg-info") for part in rel.parts):
-            continue
-        if p.is_file():
-            out.add(rel.as_posix())
+    for folder, dirs, files in os.walk(_REPO):  # the tools' folders pruned, not walked (.venv holds thousands)
+        dirs[:] = [d for d in dirs if d not in _TOOL_OUTPUTS and not d.endswith(".egg-info")]
+        rel = Path(folder).relative_to(_REPO)
+        out.update((rel / f).as_posix() for f in files if f not in _TOOL_OUTPUTS)
     return out
 
 
